@@ -1,0 +1,38 @@
+# Every target creates or reuses .venv; a fresh clone needs only `make demo` or `make test`.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.hmjax-installed
+PYTEST_ARGS ?=
+
+.PHONY: setup demo test test-fast bench bench-quick lint clean
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -c constraints.txt -e '.[dev,bench]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/hmjax demo
+
+test: $(STAMP)
+	$(PY) -m pytest -n 2 $(PYTEST_ARGS)
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -n 2 -m "not slow" $(PYTEST_ARGS)
+
+bench: $(STAMP)
+	$(PY) benchmarks/em_speed.py
+
+bench-quick: $(STAMP)
+	$(PY) benchmarks/em_speed.py --quick
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check hmjax experiments tests benchmarks
+	$(VENV)/bin/ruff format --check hmjax experiments tests benchmarks
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -1,0 +1,76 @@
+"""The `hmjax` command line: subcommands for people (corpus, demo, bench helpers).
+
+Each subcommand lives in the module that owns its work; that module exposes
+``add_arguments(parser)`` and ``run(args) -> int``. This file only wires them up and
+imports a module when its subcommand is used, so ``hmjax --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# (command path, module, one-line help). Modules are imported lazily.
+COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
+    (("corpus", "info"), "hmjax.corpus.cli", "load a corpus and print what was kept and excluded"),
+    (("corpus", "parallel"), "hmjax.parallel.builder", "build the time-aligned TTS parallel corpus"),
+]
+
+
+def _build_parser() -> tuple[argparse.ArgumentParser, dict[tuple[str, ...], str]]:
+    parser = argparse.ArgumentParser(prog="hmjax", description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--host-devices",
+        type=int,
+        default=None,
+        help="split work over N CPU devices (sets XLA_FLAGS before JAX starts)",
+    )
+    groups: dict[tuple[str, ...], argparse._SubParsersAction] = {
+        (): parser.add_subparsers(dest="command", metavar="COMMAND")
+    }
+    modules: dict[tuple[str, ...], str] = {}
+    demo = groups[()].add_parser("demo", help="run the main job on the built-in simulated corpus")
+    demo.set_defaults(_path=("demo",))
+    for path, module, help_text in COMMANDS:
+        for depth in range(1, len(path)):
+            prefix = path[:depth]
+            if prefix not in groups:
+                sub = groups[prefix[:-1]].add_parser(prefix[-1], help=f"{prefix[-1]} commands")
+                groups[prefix] = sub.add_subparsers(dest=f"command_{depth}", metavar="COMMAND")
+        sub = groups[path[:-1]].add_parser(path[-1], help=help_text)
+        sub.set_defaults(_path=path)
+        modules[path] = module
+    return parser, modules
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser, modules = _build_parser()
+    # Subcommand options are added only for the chosen command (lazy import).
+    args, _ = parser.parse_known_args(argv)
+    path = getattr(args, "_path", None)
+    if args.host_devices:
+        from hmjax.devices import set_host_device_count
+
+        set_host_device_count(args.host_devices)
+    if path is None:
+        parser.print_help()
+        return 2
+    if path == ("demo",):
+        print("hmjax demo: not yet: the experiments (Table 1 on the simulated corpus) land later.")
+        return 0
+    module = importlib.import_module(modules[path])
+    sub = argparse.ArgumentParser(prog="hmjax " + " ".join(path))
+    module.add_arguments(sub)
+    rest = list(argv if argv is not None else sys.argv[1:])
+    # Drop the global options and the command words; the module parses the rest.
+    if args.host_devices:
+        rest = [a for a in rest if not a.startswith("--host-devices")]
+        rest = [a for a in rest if a != str(args.host_devices)]
+    for word in path:
+        rest.remove(word)
+    return int(module.run(sub.parse_args(rest)) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

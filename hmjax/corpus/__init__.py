@@ -1,0 +1,1 @@
+"""Corpus records and readers."""

@@ -1,0 +1,1 @@
+"""Host-side feature extraction (numpy, never traced)."""
