@@ -14,7 +14,11 @@ import sys
 # (command path, module, one-line help). Modules are imported lazily.
 COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
     (("corpus", "info"), "hmjax.corpus.cli", "load a corpus and print what was kept and excluded"),
-    (("corpus", "parallel"), "hmjax.parallel.builder", "build the time-aligned TTS parallel corpus"),
+    (
+        ("corpus", "parallel"),
+        "hmjax.parallel.builder",
+        "build the time-aligned TTS parallel corpus",
+    ),
 ]
 
 

@@ -1,0 +1,209 @@
+"""Pack ragged sequences into lanes of one padded array with masks; unpack results.
+
+Utterances last 1-15 s at 120 fps. Padding every utterance to the longest wastes most of
+the work, and one array shape per length bucket costs one compilation per bucket. hmjax
+therefore packs sequences *back to back* into ``num_lanes`` lanes of one common length
+(best-fit decreasing bin packing): each lane is a length bucket holding several sequences,
+``starts`` marks the first frame of each sequence (the chain restarts from
+``initial_probs`` there) and ``mask`` marks real frames. One batch is one shape, so EM
+compiles once, and padding is a few percent on realistic length mixes (see
+:func:`padding_fraction`). Masked frames contribute nothing to likelihoods or statistics.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float
+
+from hmjax.params import default_dtype
+
+
+class Batch(NamedTuple):
+    """Sequences packed into lanes, time-major (a pytree of device arrays).
+
+    Attributes:
+        speech: ``(lane_length, num_lanes, speech_dim)``; zeros where masked.
+        head: ``(lane_length, num_lanes, head_dim)`` or ``None`` when head is missing.
+        mask: ``(lane_length, num_lanes)``, True on real frames.
+        starts: ``(lane_length, num_lanes)``, True on the first frame of each sequence.
+    """
+
+    speech: Float[Array, "lane_length num_lanes speech_dim"]
+    head: Float[Array, "lane_length num_lanes head_dim"] | None
+    mask: Bool[Array, "lane_length num_lanes"]
+    starts: Bool[Array, "lane_length num_lanes"]
+
+
+class Layout(NamedTuple):
+    """Where each sequence sits in a :class:`Batch` (host numpy; sequence order kept)."""
+
+    lane: np.ndarray
+    offset: np.ndarray
+    length: np.ndarray
+    num_lanes: int
+    lane_length: int
+
+
+def check_sequences(
+    speech: Sequence, head: Sequence | None = None, *, name: str = "speech"
+) -> tuple[list[np.ndarray], list[np.ndarray] | None]:
+    """Validate a list of ``(T_i, D)`` sequences (and matching head sequences).
+
+    Returns them as float64 numpy arrays. Sequences of one frame are valid (they contribute
+    no transitions); empty sequences, non-finite frames, ragged dimensions and speech/head
+    length mismatches raise ``ValueError`` naming the sequence index.
+    """
+    if isinstance(speech, np.ndarray | jax.Array) and np.ndim(speech) == 2:
+        raise ValueError(f"{name} must be a list of (T_i, D) arrays, got one 2-D array")
+    seqs = [np.asarray(s, dtype=np.float64) for s in speech]
+    if not seqs:
+        raise ValueError(f"{name}: no sequences given")
+    heads = None if head is None else [np.asarray(h, dtype=np.float64) for h in head]
+    if heads is not None and len(heads) != len(seqs):
+        raise ValueError(f"{len(seqs)} speech sequences but {len(heads)} head sequences")
+    for label, group in ((name, seqs), ("head", heads)):
+        if group is None:
+            continue
+        dim = None
+        for i, x in enumerate(group):
+            if x.ndim != 2:
+                raise ValueError(f"{label} sequence {i}: expected a (T, D) array, got {x.shape}")
+            if x.shape[0] == 0:
+                raise ValueError(f"{label} sequence {i} is empty (0 frames)")
+            if dim is None:
+                dim = x.shape[1]
+            elif x.shape[1] != dim:
+                raise ValueError(f"{label} sequence {i} has dimension {x.shape[1]}, not {dim}")
+            bad = np.flatnonzero(~np.isfinite(x).all(axis=1))
+            if bad.size:
+                raise ValueError(
+                    f"{label} sequence {i} has NaN or inf in {bad.size} frame(s), "
+                    f"first at frame {bad[0]}"
+                )
+    if heads is not None:
+        for i, (x, h) in enumerate(zip(seqs, heads, strict=True)):
+            if x.shape[0] != h.shape[0]:
+                raise ValueError(
+                    f"sequence {i}: speech has {x.shape[0]} frames but head has {h.shape[0]}"
+                )
+    return seqs, heads
+
+
+def check_dims(params, speech, head=None) -> None:
+    """Raise ``ValueError`` if validated sequences do not match the model's dimensions."""
+    if speech[0].shape[1] != params.speech_dim:
+        raise ValueError(
+            f"speech has {speech[0].shape[1]} dimensions, the model {params.speech_dim}"
+        )
+    if head is not None and head[0].shape[1] != params.head_dim:
+        raise ValueError(f"head has {head[0].shape[1]} dimensions, the model {params.head_dim}")
+
+
+def plan_lanes(
+    lengths: Sequence[int], lane_length: int | None = None, *, round_to: int = 32, lane_multiple=8
+) -> Layout:
+    """Assign sequences to lanes by best-fit decreasing bin packing.
+
+    Args:
+        lengths: frames per sequence.
+        lane_length: frames per lane; default the longest sequence rounded up to ``round_to``.
+        round_to: granularity of the default lane length (fewer distinct shapes to compile).
+        lane_multiple: the number of lanes is rounded up to a multiple of this (shards evenly
+            over host devices).
+    """
+    lengths = np.asarray(lengths, dtype=np.int64)
+    longest = int(lengths.max())
+    if lane_length is None:
+        lane_length = int(math.ceil(longest / round_to) * round_to)
+    if longest > lane_length:
+        raise ValueError(f"a sequence of {longest} frames does not fit lanes of {lane_length}")
+    lane = np.empty(len(lengths), np.int64)
+    offset = np.empty(len(lengths), np.int64)
+    room: list[tuple[int, int]] = []  # sorted (remaining frames, lane id)
+    fill: list[int] = []
+    for i in np.argsort(-lengths, kind="stable"):
+        t = int(lengths[i])
+        j = bisect.bisect_left(room, (t, -1))
+        if j < len(room):
+            _, lane_id = room.pop(j)
+        else:
+            lane_id = len(fill)
+            fill.append(0)
+        lane[i], offset[i] = lane_id, fill[lane_id]
+        fill[lane_id] += t
+        if lane_length - fill[lane_id] > 0:
+            bisect.insort(room, (lane_length - fill[lane_id], lane_id))
+    num_lanes = int(math.ceil(len(fill) / lane_multiple) * lane_multiple)
+    return Layout(lane, offset, lengths, num_lanes, lane_length)
+
+
+def padding_fraction(layout: Layout) -> float:
+    """Fraction of the packed array that is padding."""
+    return 1.0 - layout.length.sum() / (layout.num_lanes * layout.lane_length)
+
+
+def _lane_multiple() -> int:
+    return math.lcm(8, jax.local_device_count())
+
+
+def pack(
+    speech: Sequence,
+    head: Sequence | None = None,
+    *,
+    lane_length: int | None = None,
+    dtype=None,
+    validate: bool = True,
+) -> tuple[Batch, Layout]:
+    """Validate and pack ``(T_i, D)`` sequences into a :class:`Batch`.
+
+    When several JAX devices are visible (see :mod:`hmjax.devices`), the lanes are sharded
+    over them so that each core runs its share of the scan.
+    """
+    if validate:
+        speech, head = check_sequences(speech, head)
+    layout = plan_lanes([len(x) for x in speech], lane_length, lane_multiple=_lane_multiple())
+    dtype = dtype or default_dtype()
+    shape = (layout.lane_length, layout.num_lanes)
+
+    def fill(seqs):
+        out = np.zeros(shape + (seqs[0].shape[1],), dtype=dtype)
+        for x, b, o in zip(seqs, layout.lane, layout.offset, strict=True):
+            out[o : o + len(x), b] = x
+        return out
+
+    mask = np.zeros(shape, bool)
+    starts = np.zeros(shape, bool)
+    for b, o, n in zip(layout.lane, layout.offset, layout.length, strict=True):
+        mask[o : o + n, b] = True
+        starts[o, b] = True
+    arrays = (fill(speech), None if head is None else fill(head), mask, starts)
+    return Batch(*_to_device(arrays)), layout
+
+
+def _to_device(arrays):
+    if jax.local_device_count() == 1:
+        return [None if a is None else jnp.asarray(a) for a in arrays]
+    mesh = jax.sharding.Mesh(np.array(jax.local_devices()), ("lanes",))
+    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec(None, "lanes"))
+    return [None if a is None else jax.device_put(a, sharding) for a in arrays]
+
+
+def unpack(values, layout: Layout) -> list[np.ndarray]:
+    """Split a ``(lane_length, num_lanes, ...)`` array back into per-sequence numpy arrays."""
+    values = np.asarray(values)
+    return [
+        values[o : o + n, b]
+        for b, o, n in zip(layout.lane, layout.offset, layout.length, strict=True)
+    ]
+
+
+def sequence_sums(values, layout: Layout) -> np.ndarray:
+    """Sum a ``(lane_length, num_lanes)`` per-frame quantity within each sequence."""
+    return np.array([x.sum() for x in unpack(np.asarray(values, np.float64), layout)])

@@ -1,0 +1,142 @@
+r"""Gaussian emission log-densities of the jDBN, through Cholesky factors.
+
+For EM over millions of frames the log-density of every frame under every state is one
+matrix product: with $x_c = x - c$ for a fixed centre $c$ (the mean of the state means,
+which keeps float32 cancellation small) and $m_k = \mu_k - c$,
+
+$$\log \mathcal{N}(x \mid \mu_k, \Sigma_k) = -\tfrac12 x_c^\top P_k x_c + m_k^\top P_k x_c
+  - \tfrac12 m_k^\top P_k m_k - \tfrac12 \log |2\pi \Sigma_k|, \quad P_k = \Sigma_k^{-1},$$
+
+which is linear in the features $\phi(x) = [x_c, \mathrm{triu}(x_c x_c^\top)]$. The same
+features give the sufficient statistics in :mod:`hmjax.em`. $P_k$ and $\log|\Sigma_k|$ come
+from the Cholesky factor of $\Sigma_k$.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.linalg import cho_solve
+
+from hmjax.params import JDBNParams
+
+
+def num_features(dim: int) -> int:
+    r"""Length of $\phi(x)$ for ``dim``-dimensional data."""
+    return dim + dim * (dim + 1) // 2
+
+
+def quadratic_features(x, center):
+    r"""$\phi(x) = [x - c, \mathrm{triu}((x - c)(x - c)^\top)]$ on the last axis."""
+    xc = x - center
+    i, j = np.triu_indices(x.shape[-1])
+    return jnp.concatenate([xc, xc[..., i] * xc[..., j]], axis=-1)
+
+
+def gaussian_coefficients(means, covs, center):
+    r"""Weights ``(num_features, K)`` and offsets ``(K,)`` so that $\phi(x) W + b$ is the
+    log-density of ``x`` under each of the ``K`` Gaussians."""
+    dim = means.shape[-1]
+    chol = jnp.linalg.cholesky(covs)
+    eye = jnp.broadcast_to(jnp.eye(dim, dtype=covs.dtype), covs.shape)
+    prec = cho_solve((chol, True), eye)
+    prec = 0.5 * (prec + jnp.swapaxes(prec, -1, -2))
+    m = means - center
+    lin = jnp.einsum("kde,ke->kd", prec, m)
+    i, j = np.triu_indices(dim)
+    quad = jnp.where(i == j, -0.5, -1.0) * prec[:, i, j]
+    log_det = 2.0 * jnp.sum(jnp.log(jnp.diagonal(chol, axis1=-2, axis2=-1)), axis=-1)
+    offset = -0.5 * (jnp.sum(m * lin, -1) + log_det + dim * jnp.log(2.0 * jnp.pi))
+    return jnp.concatenate([lin, quad], axis=-1).T, offset
+
+
+def speech_center(params: JDBNParams):
+    return jnp.mean(params.speech_means, axis=0)
+
+
+def head_center(params: JDBNParams):
+    return jnp.mean(params.head_means, axis=0)
+
+
+def emission_log_probs(params: JDBNParams, speech, head=None):
+    """Log-density of each frame under each state: ``(..., T, Ds)`` -> ``(..., T, K)``.
+
+    With ``head=None`` the head term is left out, which is exactly the joint model with
+    the (missing) head pose marginalised, since speech and head are independent given the
+    state.
+    """
+    c = speech_center(params)
+    w, b = gaussian_coefficients(params.speech_means, params.speech_covs, c)
+    out = quadratic_features(speech, c) @ w + b
+    if head is not None:
+        c = head_center(params)
+        w, b = gaussian_coefficients(params.head_means, params.head_covs, c)
+        out = out + quadratic_features(head, c) @ w + b
+    return out
+
+
+class Features(NamedTuple):
+    """Per-frame features of a packed batch, fixed for a whole EM run.
+
+    ``matrix`` has, per frame, the columns ``[1, is_start, phi(speech), phi(head)]`` and is
+    all zeros on padded frames, so one product ``gamma^T matrix`` gives the state counts,
+    the initial-state counts and the moments, and ``matrix @ W`` the log-densities
+    (0 on padded frames, which the forward-backward treats as unobserved).
+
+    Attributes:
+        matrix: ``(lane_length, num_lanes, 2 + num_features(Ds) [+ num_features(Dh)])``.
+        speech_center: ``(Ds,)`` mean of the batch's speech frames.
+        head_center: ``(Dh,)`` mean of its head frames, or ``None`` (speech only).
+    """
+
+    matrix: jax.Array
+    speech_center: jax.Array
+    head_center: jax.Array | None
+
+
+FEATURE_OFFSET = 2  # columns before phi(speech): the constant and the start indicator
+
+
+def _masked_mean(x, mask):
+    weights = mask[..., None].astype(x.dtype)
+    return jnp.sum(x * weights, axis=(0, 1)) / jnp.maximum(jnp.sum(weights), 1.0)
+
+
+@jax.jit
+def featurize(batch) -> Features:
+    """:class:`Features` of a :class:`~hmjax.batching.Batch`, about its own data means."""
+    dtype = batch.speech.dtype
+    c_s = _masked_mean(batch.speech, batch.mask)
+    parts = [
+        jnp.ones(batch.mask.shape + (1,), dtype),
+        batch.starts[..., None].astype(dtype),
+        quadratic_features(batch.speech, c_s),
+    ]
+    c_h = None
+    if batch.head is not None:
+        c_h = _masked_mean(batch.head, batch.mask)
+        parts.append(quadratic_features(batch.head, c_h))
+    matrix = jnp.where(batch.mask[..., None], jnp.concatenate(parts, axis=-1), 0.0)
+    return Features(matrix, c_s, c_h)
+
+
+def feature_coefficients(params: JDBNParams, features: Features):
+    r"""Weights ``(F, K)`` such that ``features.matrix @ W`` is $\log b_t(k)$."""
+    w, b = gaussian_coefficients(params.speech_means, params.speech_covs, features.speech_center)
+    blocks = [b[None, :], jnp.zeros_like(b)[None, :], w]
+    if features.head_center is not None:
+        w_h, b_h = gaussian_coefficients(params.head_means, params.head_covs, features.head_center)
+        blocks[0] = blocks[0] + b_h[None, :]
+        blocks.append(w_h)
+    return jnp.concatenate(blocks, axis=0)
+
+
+def gaussian_log_prob(x, mean, cov):
+    """Reference log-density of ``x (..., D)`` under one full-covariance Gaussian (Cholesky)."""
+    chol = jnp.linalg.cholesky(cov)
+    z = jnp.linalg.solve(chol, (x - mean)[..., None])[..., 0]
+    log_det = 2.0 * jnp.sum(jnp.log(jnp.diagonal(chol)))
+    return -0.5 * (jnp.sum(z**2, -1) + log_det + x.shape[-1] * jnp.log(2.0 * jnp.pi))

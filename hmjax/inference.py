@@ -1,0 +1,233 @@
+r"""HMM inference, time-major: arrays in, NamedTuple out; ``lax.scan`` over time.
+
+Every function takes log-likelihoods of shape ``(T, K)`` for one sequence, or
+``(T, B, K)`` for ``B`` *lanes* scanned together (any number of batch axes may sit between
+time and state). A lane (see :mod:`hmjax.batching`) holds one or more sequences back to
+back: ``starts`` marks the first frame of each (the chain restarts from
+``initial_probs``) and ``mask`` marks real frames; masked frames are padding at the end
+of a lane (every frame after a masked one must be masked too) and contribute nothing.
+With the defaults (one sequence, no padding) these are the textbook algorithms.
+Time-major lanes make each scan step one small matrix product over all lanes, about
+twice as fast on CPU as a ``vmap`` of single-sequence scans; ``vmap`` works as well.
+
+The forward pass is scaled (Rabiner 1989, Sec. V.A): $\hat\alpha_t \propto
+(\hat\alpha_{t-1} A) \circ b_t$ with normaliser $c_t$, so $\log p(x_{1:T}) = \sum_t \log c_t$;
+the backward pass reuses the same $c_t$, so $\gamma_t = \hat\alpha_t \circ \hat\beta_t$. The
+expected transition counts $\sum_t \xi_t$ are accumulated inside the backward scan (summed
+over lanes by a matrix product), so memory is $O(TK)$, never $O(TK^2)$.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from hmjax.types import LogLikelihoods, Mask, Probs, Scalar, StateProbs, States, TransitionMatrix
+
+
+class HMMPosterior(NamedTuple):
+    r"""Smoothed posterior.
+
+    Attributes:
+        marginal_loglik: $\log p(x)$, summed over all sequences given.
+        log_normalizers: per-frame $\log p(x_t \mid x_{<t})$ within its sequence; 0 if masked.
+        filtered_probs: $p(z_t \mid x_{\le t})$, like the log-likelihoods.
+        smoothed_probs: $p(z_t \mid x)$, like the log-likelihoods; zero on masked frames.
+        initial_counts: smoothed probabilities summed over the sequence starts, ``(K,)``.
+        trans_counts: expected transition counts $\sum_t \xi_t$, ``(K, K)``.
+    """
+
+    marginal_loglik: Scalar
+    log_normalizers: jax.Array
+    filtered_probs: StateProbs
+    smoothed_probs: StateProbs
+    initial_counts: Probs
+    trans_counts: TransitionMatrix
+
+
+def _defaults(log_likelihoods, starts, mask):
+    frame_shape = log_likelihoods.shape[:-1]
+    if starts is None:
+        starts = jnp.zeros(frame_shape, bool)
+    if mask is None:
+        mask = jnp.ones(frame_shape, bool)
+    # The first frame of a lane always starts a sequence.
+    return starts.at[0].set(True), mask
+
+
+def _shift_back(x, fill):
+    """``x[t + 1]`` at position ``t``; ``fill`` after the last frame."""
+    return jnp.concatenate([x[1:], jnp.full_like(x[:1], fill)])
+
+
+def _last_frames(starts, mask):
+    """True where frame t is the last real frame of its sequence (no transition t -> t+1)."""
+    return _shift_back(starts, True) | ~_shift_back(mask, False)
+
+
+def scaled_emissions(log_likelihoods, mask=None):
+    r"""$b_t(k) / \max_k b_t(k)$ and the log of the divisor; 1 and 0 on masked frames."""
+    if mask is not None:
+        log_likelihoods = jnp.where(mask[..., None], log_likelihoods, 0.0)
+    shift = jnp.max(log_likelihoods, axis=-1, keepdims=True)
+    shift = jnp.where(jnp.isfinite(shift), shift, 0.0)
+    return jnp.exp(log_likelihoods - shift), shift[..., 0]
+
+
+def _forward(initial_probs, transition_matrix, b, starts):
+    r"""Scaled forward pass over all frames; returns filtered probs and normalisers ``c``.
+
+    The prediction gets a floor of the smallest normal number, so a frame that is
+    numerically impossible under it (possible only with exact zeros in $A$) cannot make
+    every $\hat\alpha_t$ vanish; the change to any likelihood is below float resolution.
+    """
+    tiny = jnp.finfo(b.dtype).tiny
+
+    def step(alpha_prev, inputs):
+        b_t, start_t = inputs
+        pred = jnp.where(start_t[..., None], initial_probs, alpha_prev @ transition_matrix)
+        u = (pred + tiny) * b_t
+        c = u.sum(-1)
+        alpha = u / c[..., None]
+        return alpha, (alpha, c)
+
+    init = jnp.broadcast_to(initial_probs, b.shape[1:])
+    _, (alphas, norms) = lax.scan(step, init, (b, starts))
+    return alphas, norms
+
+
+def hmm_filter(
+    initial_probs: Probs,
+    transition_matrix: TransitionMatrix,
+    log_likelihoods: LogLikelihoods,
+    starts: Mask | None = None,
+    mask: Mask | None = None,
+) -> tuple[Scalar, StateProbs]:
+    """Forward filtering: returns ``(marginal_loglik, filtered_probs)``."""
+    starts, mask = _defaults(log_likelihoods, starts, mask)
+    b, shift = scaled_emissions(log_likelihoods, mask)
+    alphas, norms = _forward(initial_probs, transition_matrix, b, starts)
+    return jnp.sum(jnp.where(mask, jnp.log(norms) + shift, 0.0)), alphas
+
+
+def forward_backward(initial_probs, transition_matrix, b, starts, mask):
+    r"""Scaled forward-backward on scaled emissions ``b`` (see :func:`hmm_smoother`).
+
+    Returns ``(alphas, betas, norms, xi_sum)``: $\hat\alpha$, $\hat\beta$ (so that
+    $\gamma_t = \hat\alpha_t \circ \hat\beta_t$ on real frames), the normalisers $c_t$ and
+    $\sum_t \hat\alpha_t w_t^\top$ (times $A$ elementwise: the expected transition counts).
+    """
+    dtype = b.dtype
+    num_states = initial_probs.shape[0]
+    alphas, norms = _forward(initial_probs, transition_matrix, b, starts)
+    last = _last_frames(starts, mask)
+    # w_t = b_{t+1} beta_{t+1} / c_{t+1}, zero where t ends its sequence, so that
+    # xi_t = alpha_t w_t^T * A needs no branch.
+    b_over_c = _shift_back(b, 1.0) / _shift_back(norms, 1.0)[..., None]
+    b_over_c = jnp.where(last[..., None], 0.0, b_over_c)
+    batch_axes = "".join("abcdefgh"[: b.ndim - 2])
+
+    def step(carry, inputs):
+        beta_next, xi_sum = carry
+        b_over_c_t, last_t, alpha_t = inputs
+        w = b_over_c_t * beta_next
+        beta = jnp.where(last_t[..., None], 1.0, w @ transition_matrix.T)
+        xi_sum = xi_sum + jnp.einsum(f"{batch_axes}i,{batch_axes}j->ij", alpha_t, w)
+        return (beta, xi_sum), beta
+
+    init = (jnp.ones(b.shape[1:], dtype), jnp.zeros((num_states, num_states), dtype))
+    (_, xi_sum), betas = lax.scan(step, init, (b_over_c, last, alphas), reverse=True)
+    return alphas, betas, norms, xi_sum
+
+
+def hmm_smoother(
+    initial_probs: Probs,
+    transition_matrix: TransitionMatrix,
+    log_likelihoods: LogLikelihoods,
+    starts: Mask | None = None,
+    mask: Mask | None = None,
+) -> HMMPosterior:
+    """Forward-backward smoothing with expected counts."""
+    starts, mask = _defaults(log_likelihoods, starts, mask)
+    num_states = initial_probs.shape[0]
+    b, shift = scaled_emissions(log_likelihoods, mask)
+    alphas, betas, norms, xi_sum = forward_backward(
+        initial_probs, transition_matrix, b, starts, mask
+    )
+    gamma = jnp.where(mask[..., None], alphas * betas, 0.0)
+    log_norms = jnp.where(mask, jnp.log(norms) + shift, 0.0)
+    starts_gamma = jnp.where(starts[..., None], gamma, 0.0)
+    return HMMPosterior(
+        marginal_loglik=log_norms.sum(),
+        log_normalizers=log_norms,
+        filtered_probs=alphas,
+        smoothed_probs=gamma,
+        initial_counts=starts_gamma.reshape(-1, num_states).sum(0),
+        trans_counts=xi_sum * transition_matrix,
+    )
+
+
+def hmm_posterior_mode(
+    initial_probs: Probs,
+    transition_matrix: TransitionMatrix,
+    log_likelihoods: LogLikelihoods,
+    starts: Mask | None = None,
+    mask: Mask | None = None,
+) -> States:
+    """Most likely state path of each sequence (Viterbi, in log space)."""
+    starts, mask = _defaults(log_likelihoods, starts, mask)
+    log_pi = jnp.log(initial_probs)
+    log_a = jnp.log(transition_matrix)
+
+    def forward(delta_prev, inputs):
+        ll_t, start_t, mask_t = inputs
+        scores = delta_prev[..., :, None] + log_a  # from state i (axis -2) to j
+        psi = jnp.argmax(scores, axis=-2)
+        delta = jnp.where(start_t[..., None], log_pi, jnp.max(scores, axis=-2)) + ll_t
+        delta = delta - jnp.max(delta, -1, keepdims=True)  # bounded; argmax unchanged
+        delta = jnp.where(mask_t[..., None], delta, delta_prev)
+        return delta, (delta, psi)
+
+    init = jnp.broadcast_to(log_pi, log_likelihoods.shape[1:])
+    _, (deltas, psis) = lax.scan(forward, init, (log_likelihoods, starts, mask))
+    psis = psis.astype(jnp.int32)
+    last = _last_frames(starts, mask)
+
+    def backward(state_next, inputs):
+        delta_t, psi_n, last_t = inputs
+        follow = jnp.take_along_axis(psi_n, state_next[..., None], -1)[..., 0]
+        state = jnp.where(last_t, jnp.argmax(delta_t, -1), follow).astype(jnp.int32)
+        return state, state
+
+    init = jnp.argmax(deltas[-1], -1).astype(jnp.int32)
+    _, states = lax.scan(backward, init, (deltas, _shift_back(psis, 0), last), reverse=True)
+    return states
+
+
+def hmm_posterior_sample(
+    key: jax.Array,
+    initial_probs: Probs,
+    transition_matrix: TransitionMatrix,
+    log_likelihoods: LogLikelihoods,
+    starts: Mask | None = None,
+    mask: Mask | None = None,
+) -> States:
+    r"""Draw a state path from $p(z \mid x)$: forward filtering, backward sampling."""
+    starts, mask = _defaults(log_likelihoods, starts, mask)
+    b, _ = scaled_emissions(log_likelihoods, mask)
+    alphas, _ = _forward(initial_probs, transition_matrix, b, starts)
+    last = _last_frames(starts, mask)
+    keys = jax.random.split(key, log_likelihoods.shape[0])
+
+    def backward(state_next, inputs):
+        key_t, alpha_t, last_t = inputs
+        probs = jnp.where(last_t[..., None], alpha_t, alpha_t * transition_matrix.T[state_next])
+        state = jax.random.categorical(key_t, jnp.log(probs)).astype(jnp.int32)
+        return state, state
+
+    init = jnp.zeros(log_likelihoods.shape[1:-1], jnp.int32)
+    _, states = lax.scan(backward, init, (keys, alphas, last), reverse=True)
+    return states

@@ -1,0 +1,132 @@
+"""Forward-backward, Viterbi and sampling against brute-force enumeration of K^T paths."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from reference import brute_force
+
+from hmjax.inference import (
+    hmm_filter,
+    hmm_posterior_mode,
+    hmm_posterior_sample,
+    hmm_smoother,
+)
+
+
+def tiny_hmm(rng, k=3, t=6):
+    pi = rng.dirichlet(np.ones(k))
+    a = rng.dirichlet(np.ones(k), k)
+    ll = rng.normal(size=(t, k)) * 2.0
+    return pi, a, ll
+
+
+@pytest.mark.parametrize("k,t", [(2, 1), (2, 7), (3, 6), (4, 4)])
+def test_smoother_matches_brute_force(x64, rng, k, t):
+    pi, a, ll = tiny_hmm(rng, k, t)
+    log_z, marginals, _, trans, _, _ = brute_force(pi, a, ll)
+    post = hmm_smoother(jnp.asarray(pi), jnp.asarray(a), jnp.asarray(ll))
+    np.testing.assert_allclose(post.marginal_loglik, log_z, rtol=1e-10)
+    np.testing.assert_allclose(post.smoothed_probs, marginals, atol=1e-10)
+    np.testing.assert_allclose(post.trans_counts, trans, atol=1e-10)
+    np.testing.assert_allclose(post.initial_counts, marginals[0], atol=1e-10)
+    np.testing.assert_allclose(post.log_normalizers.sum(), log_z, rtol=1e-10)
+    filt_ll, filtered = hmm_filter(jnp.asarray(pi), jnp.asarray(a), jnp.asarray(ll))
+    np.testing.assert_allclose(filt_ll, log_z, rtol=1e-10)
+    # The last filtered distribution equals the last smoothed one.
+    np.testing.assert_allclose(filtered[-1], marginals[-1], atol=1e-10)
+
+
+@pytest.mark.parametrize("k,t", [(2, 7), (3, 6), (4, 5)])
+def test_viterbi_matches_brute_force(x64, rng, k, t):
+    pi, a, ll = tiny_hmm(rng, k, t)
+    _, _, best, _, _, _ = brute_force(pi, a, ll)
+    states = hmm_posterior_mode(jnp.asarray(pi), jnp.asarray(a), jnp.asarray(ll))
+    np.testing.assert_array_equal(states, best)
+
+
+def test_lane_of_several_sequences_equals_separate_runs(x64, rng):
+    """Sequences packed back to back in one lane, with padding, act as independent runs."""
+    k = 3
+    pi = rng.dirichlet(np.ones(k))
+    a = rng.dirichlet(np.ones(k), k)
+    lengths = [4, 1, 5]
+    parts = [rng.normal(size=(n, k)) * 2 for n in lengths]
+    pad = 3
+    ll = np.concatenate(parts + [rng.normal(size=(pad, k)) * 50])  # padding garbage
+    starts = np.zeros(len(ll), bool)
+    starts[np.cumsum([0] + lengths[:-1])] = True
+    mask = np.arange(len(ll)) < sum(lengths)
+    post = hmm_smoother(pi, a, jnp.asarray(ll), jnp.asarray(starts), jnp.asarray(mask))
+    states = hmm_posterior_mode(pi, a, jnp.asarray(ll), jnp.asarray(starts), jnp.asarray(mask))
+    offset, total_z, total_trans = 0, 0.0, np.zeros((k, k))
+    for n, part in zip(lengths, parts, strict=True):
+        log_z, marginals, best, trans, _, _ = brute_force(pi, a, part)
+        np.testing.assert_allclose(post.smoothed_probs[offset : offset + n], marginals, atol=1e-10)
+        np.testing.assert_array_equal(states[offset : offset + n], best)
+        np.testing.assert_allclose(post.log_normalizers[offset : offset + n].sum(), log_z)
+        total_z += log_z
+        total_trans += trans
+        offset += n
+    np.testing.assert_allclose(post.marginal_loglik, total_z, rtol=1e-10)
+    np.testing.assert_allclose(post.trans_counts, total_trans, atol=1e-10)
+    assert np.all(np.asarray(post.smoothed_probs)[~mask] == 0)
+    assert np.all(np.asarray(post.log_normalizers)[~mask] == 0)
+
+
+def test_time_major_lanes_equal_vmap_and_loop(x64, rng):
+    """(T, B, K) lanes, vmap over sequences, and a Python loop all agree."""
+    k, t, b = 4, 9, 5
+    pi = jnp.asarray(rng.dirichlet(np.ones(k)))
+    a = jnp.asarray(rng.dirichlet(np.ones(k), k))
+    ll = jnp.asarray(rng.normal(size=(b, t, k)) * 2)
+    loop = [hmm_smoother(pi, a, ll[i]) for i in range(b)]
+    vmapped = jax.vmap(hmm_smoother, in_axes=(None, None, 0))(pi, a, ll)
+    lanes = hmm_smoother(pi, a, jnp.swapaxes(ll, 0, 1))
+    for i, single in enumerate(loop):
+        np.testing.assert_allclose(vmapped.smoothed_probs[i], single.smoothed_probs, atol=1e-12)
+        np.testing.assert_allclose(lanes.smoothed_probs[:, i], single.smoothed_probs, atol=1e-12)
+        np.testing.assert_allclose(vmapped.trans_counts[i], single.trans_counts, atol=1e-12)
+    np.testing.assert_allclose(lanes.trans_counts, sum(s.trans_counts for s in loop), rtol=1e-12)
+    np.testing.assert_allclose(
+        lanes.marginal_loglik, sum(float(s.marginal_loglik) for s in loop), rtol=1e-12
+    )
+    modes = hmm_posterior_mode(pi, a, jnp.swapaxes(ll, 0, 1))
+    for i in range(b):
+        np.testing.assert_array_equal(modes[:, i], hmm_posterior_mode(pi, a, ll[i]))
+
+
+def test_posterior_samples_follow_the_path_posterior(x64, rng):
+    k, t = 2, 4
+    pi, a, ll = tiny_hmm(rng, k, t)
+    _, _, _, _, paths, weights = brute_force(pi, a, ll)
+    keys = jax.random.split(jax.random.key(0), 20000)
+    draws = jax.vmap(hmm_posterior_sample, in_axes=(0, None, None, None))(
+        keys, jnp.asarray(pi), jnp.asarray(a), jnp.asarray(ll)
+    )
+    codes = np.asarray(draws) @ (k ** np.arange(t)[::-1])
+    freq = np.bincount(codes, minlength=k**t) / len(codes)
+    expected = np.zeros(k**t)
+    expected[paths @ (k ** np.arange(t)[::-1])] = weights
+    # Binomial standard error is below 0.0036 for 20000 draws.
+    np.testing.assert_allclose(freq, expected, atol=0.015)
+
+
+def test_float32_long_sequence_stays_finite(rng):
+    """Scaling keeps a 20,000-frame float32 sequence finite (log-space would be -1e5)."""
+    k = 5
+    pi = jnp.asarray(rng.dirichlet(np.ones(k)), jnp.float32)
+    a = jnp.asarray(rng.dirichlet(np.ones(k), k), jnp.float32)
+    ll = jnp.asarray(rng.normal(size=(20000, k)) * 3 - 10, jnp.float32)
+    post = hmm_smoother(pi, a, ll)
+    assert np.isfinite(post.marginal_loglik)
+    np.testing.assert_allclose(np.asarray(post.smoothed_probs).sum(-1), 1.0, atol=1e-4)
+
+
+def test_zero_transitions_do_not_produce_nan(rng):
+    """An observation impossible under the predicted states (exact zeros in A) stays finite."""
+    pi = jnp.array([1.0, 0.0])
+    a = jnp.array([[1.0, 0.0], [0.0, 1.0]])
+    ll = jnp.array([[0.0, -1.0], [-200.0, 0.0], [-200.0, 0.0]])
+    post = hmm_smoother(pi, a, ll)
+    assert np.all(np.isfinite(post.smoothed_probs)) and np.isfinite(post.marginal_loglik)
