@@ -18,8 +18,12 @@ setup: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/hmjax demo
 
+CORE_TESTS := tests/test_inference.py tests/test_em.py tests/test_vq.py tests/test_batching.py \
+	tests/test_synthesis.py tests/test_io.py
+
 test: $(STAMP)
 	$(PY) -m pytest -n 2 $(PYTEST_ARGS)
+	JAX_ENABLE_X64=1 $(PY) -m pytest -n 2 -q $(CORE_TESTS)
 
 test-fast: $(STAMP)
 	$(PY) -m pytest -n 2 -m "not slow" $(PYTEST_ARGS)

@@ -136,16 +136,18 @@ def run_dynamax(data, params_file, iters):
     seq = int(np.median(data["lengths"]))
     frames = data["frames"][: (len(data["frames"]) // seq) * seq]
     emissions = jnp.asarray(frames.reshape(-1, seq, DS + DH))
-    # fit_em jits its step inside; time 1 and 1 + iters iterations and take the difference.
-    t0 = time.perf_counter()
-    out, _ = hmm.fit_em(params, props, emissions, num_iters=1, verbose=False)
-    jax.block_until_ready(out)
-    first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    out, _ = hmm.fit_em(params, props, emissions, num_iters=1 + iters, verbose=False)
-    jax.block_until_ready(out)
-    total = time.perf_counter() - t0
-    per_iter = (total - first) / iters
+
+    # fit_em may recompile per call: time calls of 1 and 1 + iters iterations after a warm-up
+    # call, and take the difference, which removes any per-call cost.
+    def timed(num_iters):
+        t0 = time.perf_counter()
+        out, _ = hmm.fit_em(params, props, emissions, num_iters=num_iters, verbose=False)
+        jax.block_until_ready(out)
+        return time.perf_counter() - t0
+
+    first = timed(1)
+    one = timed(1)
+    per_iter = (timed(1 + iters) - one) / iters
     return {"seconds_per_iter": per_iter, "compile_s": max(first - per_iter, 0.0)}
 
 
@@ -237,11 +239,19 @@ def main():
                 f"{r['pack_s']:.2f} s, finite {r['finite']}, "
                 f"loglik/frame {r['loglik_per_frame']:.3f}"
             )
-    for peer in ("hmmlearn", "dynamax"):
+    targets = {"hmmlearn": 60.0, "dynamax": 25.0}
+    for peer, target in targets.items():
         if peer in results:
+            ratio = results[peer]["seconds_per_iter"] / best_s
+            verdict = "meets" if ratio >= target else "MISSES"
             print(
-                f"speed-up of {best} over {peer}: {results[peer]['seconds_per_iter'] / best_s:.1f}x"
+                f"speed-up of {best} over {peer}: {ratio:.1f}x ({verdict} the {target:.0f}x goal)"
             )
+    compile_s = results[best]["compile_s"]
+    print(
+        f"compile time of {best}: {compile_s:.2f} s "
+        f"({'meets' if compile_s < 5 else 'MISSES'} the 5 s goal)"
+    )
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""The `hmjax` command line: subcommands for people (corpus, demo, bench helpers).
+"""The `hmjax` command line: subcommands for people (corpus, demo).
 
 Each subcommand lives in the module that owns its work; that module exposes
 ``add_arguments(parser)`` and ``run(args) -> int``. This file only wires them up and
@@ -48,32 +48,42 @@ def _build_parser() -> tuple[argparse.ArgumentParser, dict[tuple[str, ...], str]
     return parser, modules
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser, modules = _build_parser()
-    # Subcommand options are added only for the chosen command (lazy import).
-    args, _ = parser.parse_known_args(argv)
-    path = getattr(args, "_path", None)
-    if args.host_devices:
-        from hmjax.devices import set_host_device_count
+def _split_global(argv: list[str]) -> tuple[int | None, list[str]]:
+    """Take ``--host-devices N`` (before the command) off the argument list."""
+    devices = None
+    while argv and argv[0].startswith("--host-devices"):
+        flag = argv.pop(0)
+        value = flag.partition("=")[2] or (argv.pop(0) if argv else "")
+        if not value.isdigit():
+            raise SystemExit(f"hmjax: --host-devices needs a positive integer, got {value!r}")
+        devices = int(value)
+    return devices, argv
 
-        set_host_device_count(args.host_devices)
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    devices, argv = _split_global(argv)
+    parser, modules = _build_parser()
+    path = next(
+        (p for p in sorted(modules, key=len, reverse=True) if tuple(argv[: len(p)]) == p), None
+    )
     if path is None:
+        args = parser.parse_args(argv)  # prints help or a usage error for unknown commands
+        if getattr(args, "_path", None) == ("demo",):
+            print(
+                "hmjax demo: not yet: the experiments (Table 1 on the simulated corpus) land later."
+            )
+            return 0
         parser.print_help()
         return 2
-    if path == ("demo",):
-        print("hmjax demo: not yet: the experiments (Table 1 on the simulated corpus) land later.")
-        return 0
+    if devices:
+        from hmjax.devices import set_host_device_count
+
+        set_host_device_count(devices)
     module = importlib.import_module(modules[path])
     sub = argparse.ArgumentParser(prog="hmjax " + " ".join(path))
     module.add_arguments(sub)
-    rest = list(argv if argv is not None else sys.argv[1:])
-    # Drop the global options and the command words; the module parses the rest.
-    if args.host_devices:
-        rest = [a for a in rest if not a.startswith("--host-devices")]
-        rest = [a for a in rest if a != str(args.host_devices)]
-    for word in path:
-        rest.remove(word)
-    return int(module.run(sub.parse_args(rest)) or 0)
+    return int(module.run(sub.parse_args(argv[len(path) :])) or 0)
 
 
 if __name__ == "__main__":

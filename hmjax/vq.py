@@ -91,7 +91,7 @@ def lbg(
         prev = np.inf
         for _ in range(max_lloyd_iters):
             labels, counts, sums, cell = (
-                np.asarray(a) for a in _assign(xj, codewords, active, num_codewords)
+                np.array(a) for a in _assign(xj, codewords, active, num_codewords)
             )
             empty = np.flatnonzero(active & (counts == 0))
             for slot in empty:  # re-seed: split the cell of largest distortion
@@ -130,7 +130,7 @@ def lbg(
             codewords[slot] = codewords[i] + offset + jitter[slot]
             codewords[i] = codewords[i] - offset
             active[slot] = True
-    labels, _, _, cell = (np.asarray(a) for a in _assign(xj, codewords, active, num_codewords))
+    labels, _, _, cell = (np.array(a) for a in _assign(xj, codewords, active, num_codewords))
     distortion = float(cell.sum() / n)
     if len(np.unique(codewords, axis=0)) < num_codewords:
         raise ValueError(f"fewer than {num_codewords} distinct frames in the data")

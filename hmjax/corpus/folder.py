@@ -1,0 +1,189 @@
+"""Folder corpus reader: ``NAME.wav`` + ``NAME.headpose.csv`` or ``NAME.bvh`` per utterance.
+
+Optional per utterance: ``NAME.txt`` (transcript) and ``NAME.TextGrid`` (word intervals from
+the ``words`` tier, read with praatio). Optional ``speakers.csv`` with columns ``name,
+speaker[, session, gender, emotion]`` maps names to speakers; an unlisted name is its own
+speaker (so speaker-mean normalisation never mixes unknown voices). This is the format of
+the simulated demo corpus and of ``../shared/data/real-clips``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from hmjax.corpus.build import DEFAULT_MAX_LENGTH_MISMATCH_S, Candidate, build_corpus
+from hmjax.corpus.records import Corpus, Exclusion, Word, exclusion_from_error
+from hmjax.features.errors import BadInputError
+from hmjax.features.headmotion import DEFAULT_MAX_GAP_S
+
+__all__ = ["load_folder", "read_speakers", "read_textgrid_words"]
+
+_MOTION_SUFFIXES = {".headpose.csv": "csv", ".bvh": "bvh"}
+
+
+def read_textgrid_words(path: str | Path, tier: str | None = "words") -> tuple[Word, ...]:
+    """Non-empty intervals of a TextGrid word tier (``tier``, else the only interval tier).
+
+    Raises:
+        BadInputError: unreadable TextGrid, no such tier, or no word in it.
+    """
+    from praatio import textgrid  # imported here: only folder corpora with TextGrids need it
+
+    path = Path(path)
+    try:
+        grid = textgrid.openTextgrid(str(path), includeEmptyIntervals=False)
+    except Exception as err:
+        raise BadInputError(path, f"unreadable TextGrid ({err})") from err
+    names = list(grid.tierNames)
+    interval_tiers = [n for n in names if type(grid.getTier(n)).__name__ == "IntervalTier"]
+    if tier in names:
+        chosen = tier
+    elif len(interval_tiers) == 1:
+        chosen = interval_tiers[0]
+    else:
+        raise BadInputError(path, f"no word tier {tier!r} (tiers: {names})")
+    words = tuple(
+        Word(e.label.strip(), float(e.start), float(e.end))
+        for e in grid.getTier(chosen).entries
+        if e.label.strip()
+    )
+    if not words:
+        raise BadInputError(path, f"no words in tier {chosen!r}")
+    return words
+
+
+def read_speakers(path: str | Path) -> dict[str, dict[str, Any]]:
+    """``name -> {speaker, session, gender, emotion}`` from a ``speakers.csv``."""
+    path = Path(path)
+    try:
+        table = pd.read_csv(path, dtype=str, keep_default_na=False)
+    except Exception as err:
+        raise BadInputError(path, f"unreadable speakers.csv ({err})") from err
+    if "name" not in table.columns or "speaker" not in table.columns:
+        raise BadInputError(path, f"needs columns name,speaker; found {list(table.columns)}")
+    out = {}
+    for row in table.to_dict("records"):
+        out[row["name"]] = {
+            "speaker": row["speaker"],
+            "session": row.get("session", "") or "",
+            "gender": row.get("gender") or None,
+            "emotion": row.get("emotion") or None,
+        }
+    return out
+
+
+def load_folder(
+    root: str | Path,
+    *,
+    speakers: Mapping[str, Mapping[str, Any]] | None = None,
+    word_tier: str | None = "words",
+    require_words: bool = False,
+    bvh_joint: str | Sequence[str] = "Head",
+    csv_options: Mapping[str, Any] | None = None,
+    max_gap_s: float = DEFAULT_MAX_GAP_S,
+    max_length_mismatch_s: float = DEFAULT_MAX_LENGTH_MISMATCH_S,
+    num_workers: int | None = 1,
+    progress: bool = True,
+    keep_head: bool = True,
+) -> Corpus:
+    """Load a folder corpus (see the module docstring for the layout).
+
+    Args:
+        root: the directory.
+        speakers: ``name -> {speaker, session, gender, emotion}``; by default read from
+            ``root/speakers.csv`` when present.
+        word_tier: TextGrid tier with the words.
+        require_words: exclude utterances without a usable TextGrid (off: a missing
+            TextGrid means no word times; a broken one is still reported).
+        bvh_joint: joint (or parent-first chain, e.g. ``("Neck", "Head")``) read from BVH.
+        csv_options: options of :func:`hmjax.features.headmotion.read_headpose_csv`
+            (column names).
+        max_gap_s: longest motion gap to interpolate.
+        max_length_mismatch_s: audio/motion length tolerance.
+        num_workers: processes reading files (``None``: all cores).
+        progress: show a progress bar.
+        keep_head: keep head arrays in memory (else they reload lazily).
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root}: corpus folder not found")
+    report: list[Exclusion] = []
+    if speakers is None:
+        speakers = {}
+        if (root / "speakers.csv").is_file():
+            try:
+                speakers = read_speakers(root / "speakers.csv")
+            except BadInputError as err:
+                report.append(exclusion_from_error(str(root / "speakers.csv"), err))
+    wavs = {p.stem: p for p in sorted(root.glob("*.wav"))}
+    motions: dict[str, list[Path]] = {}
+    for suffix in _MOTION_SUFFIXES:
+        for p in sorted(root.glob(f"*{suffix}")):
+            motions.setdefault(p.name[: -len(suffix)], []).append(p)
+    for name in sorted(set(motions) - set(wavs)):
+        report.append(Exclusion(name, f"head motion without audio: no {name}.wav [{root}]"))
+    candidates = []
+    for name, wav in wavs.items():
+        found = motions.get(name, [])
+        if not found:
+            report.append(
+                Exclusion(name, f"no head-motion file ({name}.headpose.csv or {name}.bvh) [{root}]")
+            )
+            continue
+        head_path = found[0]  # .headpose.csv before .bvh when both exist
+        fmt = next(f for s, f in _MOTION_SUFFIXES.items() if head_path.name.endswith(s))
+        options: dict[str, Any] = {"max_gap_s": max_gap_s}
+        if fmt == "bvh":
+            options["joint"] = bvh_joint if isinstance(bvh_joint, str) else list(bvh_joint)
+        else:
+            options.update(
+                {
+                    k: (list(v) if isinstance(v, tuple) else v)
+                    for k, v in (csv_options or {}).items()
+                }
+            )
+        words: tuple[Word, ...] = ()
+        grid = root / f"{name}.TextGrid"
+        if grid.is_file():
+            try:
+                words = read_textgrid_words(grid, word_tier)
+            except BadInputError as err:
+                report.append(exclusion_from_error(name, err))
+                continue
+        elif require_words:
+            report.append(Exclusion(name, f"missing file [{grid}]"))
+            continue
+        text_file = root / f"{name}.txt"
+        transcript = text_file.read_text(errors="replace").strip() if text_file.is_file() else ""
+        if not transcript and words:
+            transcript = " ".join(w.word for w in words)
+        meta = speakers.get(name, {})
+        candidates.append(
+            Candidate(
+                id=name,
+                speaker=str(meta.get("speaker") or name),
+                session=str(meta.get("session") or ""),
+                gender=meta.get("gender") or None,
+                emotion=meta.get("emotion") or None,
+                wav_path=wav,
+                transcript=transcript,
+                words=words,
+                head_path=head_path,
+                head_format=fmt,
+                head_options=options,
+            )
+        )
+    return build_corpus(
+        candidates,
+        report,
+        root=root,
+        layout="folder",
+        max_length_mismatch_s=max_length_mismatch_s,
+        num_workers=num_workers,
+        progress=progress,
+        keep_head=keep_head,
+    )

@@ -1,0 +1,68 @@
+"""Read speech audio for feature extraction, with one clear error per bad file."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import soundfile
+
+from hmjax.features.errors import BadInputError
+
+__all__ = ["audio_info", "read_wav"]
+
+
+def audio_info(path: str | Path) -> tuple[int, int]:
+    """Return ``(num_samples, sample_rate)`` from the file header, without reading samples.
+
+    Raises:
+        BadInputError: the file is missing, unreadable or holds no samples.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise BadInputError(path, "missing file")
+    try:
+        info = soundfile.info(str(path))
+    except Exception as err:  # libsndfile raises its own types; all mean "unreadable"
+        raise BadInputError(path, f"unreadable audio ({_one_line(err, path)})") from err
+    if info.frames <= 0:
+        raise BadInputError(path, "empty audio (0 samples)")
+    return int(info.frames), int(info.samplerate)
+
+
+def read_wav(path: str | Path, *, allow_silent: bool = False) -> tuple[np.ndarray, int]:
+    """Read an audio file as mono float64 in [-1, 1].
+
+    Multichannel files are averaged to mono (IEMOCAP sentence wavs are already mono).
+
+    Args:
+        path: audio file (any format libsndfile reads; wav in the corpora here).
+        allow_silent: accept a file whose samples are all zero (off by default: such a
+            file has no prosody, so a corpus build reports it).
+
+    Returns:
+        ``(waveform, sample_rate)`` with ``waveform`` of shape (num_samples,).
+
+    Raises:
+        BadInputError: missing, unreadable, empty, non-finite or all-zero audio.
+    """
+    path = Path(path)
+    audio_info(path)
+    try:
+        data, sample_rate = soundfile.read(str(path), dtype="float64", always_2d=True)
+    except Exception as err:
+        raise BadInputError(path, f"unreadable audio ({_one_line(err, path)})") from err
+    if data.shape[0] == 0:
+        raise BadInputError(path, "empty audio (0 samples)")
+    waveform = data.mean(axis=1)
+    if not np.all(np.isfinite(waveform)):
+        raise BadInputError(path, "audio holds NaN or infinite samples")
+    if not allow_silent and not np.any(waveform):
+        raise BadInputError(path, "audio is all zeros (digital silence)")
+    return waveform, int(sample_rate)
+
+
+def _one_line(err: BaseException, path: Path) -> str:
+    # libsndfile repeats the path; the report line names it once already.
+    text = " ".join(str(err).replace(f"'{path}'", "").replace(str(path), "").split())
+    return text.replace("Error opening :", "").strip() or type(err).__name__

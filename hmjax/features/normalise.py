@@ -1,0 +1,235 @@
+"""Speech-feature normalisation: per-speaker mean removal, global standard deviation.
+
+Sec. 3.2 of Sadoughi & Busso (2016): each speaker's mean is subtracted from that speaker's
+features, and every feature is divided by the standard deviation of the whole training set.
+The statistics are fitted on training folds only and travel with the model as a JSON dict
+(:meth:`SpeechNormaliser.to_dict`), so test folds are normalised with training statistics.
+
+Sec. 4.1 (synthetic speech of the parallel corpus): per-voice mean removal, and a scale that
+matches each voice's standard deviation to that of the neutral natural sentences
+(:func:`fit_synthetic_normaliser`), so TTS prosody lands in the space the model was trained
+on.
+
+Every normaliser maps a group's features ``x`` (T, D) to ``(x - offsets[group]) /
+scales[group]``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hmjax.features.prosody import SPEECH_FEATURES
+
+__all__ = [
+    "SpeechNormaliser",
+    "fit_speaker_normaliser",
+    "fit_synthetic_normaliser",
+]
+
+_FORMAT = "hmjax.speech_normaliser/1"
+
+
+@dataclass(frozen=True)
+class SpeechNormaliser:
+    """Per-group offset and scale, ``z = (x - offsets[g]) / scales[g]``.
+
+    Attributes:
+        mode: ``"speaker"`` (natural speech, Sec. 3.2) or ``"synthetic"`` (TTS voices,
+            Sec. 4.1).
+        offsets: group (speaker or voice) -> (D,) mean removed.
+        scales: group -> (D,) divisor. In speaker mode all groups share the global std.
+        global_std: (D,) training-set std after per-speaker mean removal.
+        feature_names: names of the D columns.
+        neutral_std: synthetic mode only: (D,) std of the neutral natural sentences after
+            speaker-mean removal, the target each voice is matched to.
+    """
+
+    mode: str
+    offsets: Mapping[str, np.ndarray]
+    scales: Mapping[str, np.ndarray]
+    global_std: np.ndarray
+    feature_names: tuple[str, ...] = SPEECH_FEATURES
+    neutral_std: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.mode not in ("speaker", "synthetic"):
+            raise ValueError(f"mode must be 'speaker' or 'synthetic', got {self.mode!r}")
+        if self.mode == "synthetic" and self.neutral_std is None:
+            raise ValueError("synthetic mode needs neutral_std")
+
+    @property
+    def groups(self) -> tuple[str, ...]:
+        """Speakers (or voices) with fitted statistics."""
+        return tuple(self.offsets)
+
+    def apply(self, features: np.ndarray, group: str) -> np.ndarray:
+        """Normalise one utterance's (T, D) features of ``group``.
+
+        Raises:
+            KeyError: ``group`` has no statistics; add it with :meth:`with_group` (a test
+                speaker's mean is fitted on that speaker's own speech, never its motion).
+        """
+        if group not in self.offsets:
+            raise KeyError(
+                f"no normalisation statistics for {group!r} (have {list(self.offsets)}); "
+                "use with_group() to add a new speaker or voice"
+            )
+        x = np.asarray(features, dtype=np.float64)
+        return (x - self.offsets[group]) / self.scales[group]
+
+    def invert(self, normalised: np.ndarray, group: str) -> np.ndarray:
+        """Undo :meth:`apply`."""
+        return np.asarray(normalised) * self.scales[group] + self.offsets[group]
+
+    def with_group(self, group: str, features: Iterable[np.ndarray]) -> SpeechNormaliser:
+        """A copy with ``group``'s mean taken from its own ``features``; scale unchanged.
+
+        In speaker mode the scale is the training global std. In synthetic mode the voice's
+        own std is matched to the stored target (Sec. 4.1).
+        """
+        stacked = _stack(features)
+        offsets = dict(self.offsets)
+        scales = dict(self.scales)
+        offsets[group] = stacked.mean(axis=0)
+        if self.mode == "synthetic":
+            scales[group] = _std(stacked) * self.global_std / self.neutral_std
+        else:
+            scales[group] = self.global_std.copy()
+        return SpeechNormaliser(
+            self.mode, offsets, scales, self.global_std, self.feature_names, self.neutral_std
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-serialisable dict (lists of floats) for a model file's metadata."""
+        return {
+            "format": _FORMAT,
+            "mode": self.mode,
+            "feature_names": list(self.feature_names),
+            "global_std": self.global_std.tolist(),
+            "offsets": {g: v.tolist() for g, v in self.offsets.items()},
+            "scales": {g: v.tolist() for g, v in self.scales.items()},
+            "neutral_std": None if self.neutral_std is None else self.neutral_std.tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> SpeechNormaliser:
+        """Inverse of :meth:`to_dict`."""
+        if data.get("format") != _FORMAT:
+            raise ValueError(f"not a speech normaliser dict (format {data.get('format')!r})")
+        return cls(
+            mode=str(data["mode"]),
+            offsets={g: np.asarray(v, dtype=np.float64) for g, v in data["offsets"].items()},
+            scales={g: np.asarray(v, dtype=np.float64) for g, v in data["scales"].items()},
+            global_std=np.asarray(data["global_std"], dtype=np.float64),
+            feature_names=tuple(data["feature_names"]),
+            neutral_std=(
+                None
+                if data.get("neutral_std") is None
+                else np.asarray(data["neutral_std"], dtype=np.float64)
+            ),
+        )
+
+    def to_json(self) -> str:
+        """JSON text of :meth:`to_dict`."""
+        return json.dumps(self.to_dict())
+
+    @classmethod
+    def from_json(cls, text: str) -> SpeechNormaliser:
+        """Inverse of :meth:`to_json`."""
+        return cls.from_dict(json.loads(text))
+
+
+def fit_speaker_normaliser(
+    features: Sequence[np.ndarray],
+    speakers: Sequence[str],
+    feature_names: Sequence[str] = SPEECH_FEATURES,
+) -> SpeechNormaliser:
+    """Fit Sec. 3.2's normalisation on training utterances only.
+
+    Args:
+        features: training utterances, each (T_i, D).
+        speakers: speaker of each utterance.
+        feature_names: names of the D columns.
+
+    Returns:
+        Speaker means (frame-weighted over all of a speaker's frames) and the global std of
+        the mean-removed training frames, so the normalised training set has per-speaker
+        means 0 and global std 1.
+    """
+    by_speaker = _group(features, speakers)
+    offsets = {s: _stack(xs).mean(axis=0) for s, xs in by_speaker.items()}
+    # Global std after mean removal: between-speaker offsets are not prosodic variation.
+    centred = np.concatenate([_stack(xs) - offsets[s] for s, xs in by_speaker.items()])
+    global_std = _std(centred)
+    scales = {s: global_std.copy() for s in offsets}
+    return SpeechNormaliser("speaker", offsets, scales, global_std, tuple(feature_names))
+
+
+def fit_synthetic_normaliser(
+    synthetic_features: Sequence[np.ndarray],
+    voices: Sequence[str],
+    natural: SpeechNormaliser,
+    neutral_features: Sequence[np.ndarray],
+    neutral_speakers: Sequence[str],
+) -> SpeechNormaliser:
+    """Sec. 4.1: per-voice mean removal, std matched to the neutral natural sentences.
+
+    Each TTS voice ``v`` gets ``z = (x - m_v) / s_v`` with ``s_v = sigma_v * g / sigma_n``,
+    where ``sigma_v`` is the voice's std, ``g`` the natural global std and ``sigma_n`` the std
+    of the neutral natural sentences after their speaker's mean is removed. Normalised
+    synthetic speech then has zero mean and the same std as the normalised neutral natural
+    speech (``sigma_n / g``), i.e. lies where the model saw neutral prosody.
+
+    Args:
+        synthetic_features: TTS utterances, each (T_i, D).
+        voices: voice of each synthetic utterance.
+        natural: the speaker-mode normaliser fitted on the training folds.
+        neutral_features: neutral-emotion natural training utterances, each (T_i, D).
+        neutral_speakers: their speakers (must be groups of ``natural``).
+    """
+    if natural.mode != "speaker":
+        raise ValueError("natural must be a speaker-mode normaliser")
+    centred = np.concatenate(
+        [
+            np.asarray(x, dtype=np.float64) - natural.offsets[s]
+            for x, s in zip(neutral_features, neutral_speakers, strict=True)
+        ]
+    )
+    neutral_std = _std(centred)
+    offsets, scales = {}, {}
+    for voice, xs in _group(synthetic_features, voices).items():
+        stacked = _stack(xs)
+        offsets[voice] = stacked.mean(axis=0)
+        scales[voice] = _std(stacked) * natural.global_std / neutral_std
+    return SpeechNormaliser(
+        "synthetic", offsets, scales, natural.global_std.copy(), natural.feature_names, neutral_std
+    )
+
+
+def _group(features: Sequence[np.ndarray], groups: Sequence[str]) -> dict[str, list[np.ndarray]]:
+    if len(features) != len(groups):
+        raise ValueError(f"{len(features)} feature arrays but {len(groups)} group labels")
+    if not features:
+        raise ValueError("no training utterances")
+    out: dict[str, list[np.ndarray]] = {}
+    for x, g in zip(features, groups, strict=True):
+        out.setdefault(str(g), []).append(np.asarray(x, dtype=np.float64))
+    return out
+
+
+def _stack(features: Iterable[np.ndarray]) -> np.ndarray:
+    arrays = [np.asarray(x, dtype=np.float64) for x in features]
+    if not arrays or sum(a.shape[0] for a in arrays) == 0:
+        raise ValueError("no frames to fit statistics on")
+    return np.concatenate(arrays, axis=0)
+
+
+def _std(x: np.ndarray) -> np.ndarray:
+    std = x.std(axis=0)
+    # A constant feature would divide by zero; leave it unscaled instead.
+    return np.where(std > 1e-12, std, 1.0)

@@ -1,0 +1,116 @@
+"""Normalisation: per-speaker means zero, global std one, train-only stats, JSON, TTS mode."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from hmjax.features import SpeechNormaliser, fit_speaker_normaliser, fit_synthetic_normaliser
+
+
+def _speakers(rng, n_speakers=3, n_utts=4, dim=6):
+    feats, spk = [], []
+    for s in range(n_speakers):
+        offset = rng.normal(0, 50, dim)  # e.g. a speaker's F0 level
+        scale = rng.uniform(0.5, 3.0, dim)
+        for _ in range(n_utts):
+            feats.append(offset + scale * rng.normal(size=(int(rng.integers(50, 200)), dim)))
+            spk.append(f"spk{s}")
+    return feats, spk
+
+
+def test_training_data_per_speaker_means_zero_global_std_one():
+    rng = np.random.default_rng(0)
+    feats, spk = _speakers(rng)
+    norm = fit_speaker_normaliser(feats, spk)
+    z = [norm.apply(x, s) for x, s in zip(feats, spk, strict=True)]
+    for s in set(spk):
+        frames = np.concatenate([zi for zi, si in zip(z, spk, strict=True) if si == s])
+        np.testing.assert_allclose(frames.mean(axis=0), 0.0, atol=1e-10)
+    np.testing.assert_allclose(np.concatenate(z).std(axis=0), 1.0, rtol=1e-10)
+    np.testing.assert_allclose(norm.invert(z[0], spk[0]), feats[0])
+
+
+def test_train_only_statistics_are_applied_to_test():
+    rng = np.random.default_rng(1)
+    feats, spk = _speakers(rng, n_utts=6)
+    train = [i for i in range(len(feats)) if i % 3]
+    test = [i for i in range(len(feats)) if i % 3 == 0]
+    norm = fit_speaker_normaliser([feats[i] for i in train], [spk[i] for i in train])
+    # numpy oracle from the training fold only
+    means = {
+        s: np.concatenate([feats[i] for i in train if spk[i] == s]).mean(axis=0) for s in set(spk)
+    }
+    centred = np.concatenate([feats[i] - means[spk[i]] for i in train])
+    std = centred.std(axis=0)
+    for i in test:
+        np.testing.assert_allclose(norm.apply(feats[i], spk[i]), (feats[i] - means[spk[i]]) / std)
+    # Fitting on everything would give different statistics: the test fold did not leak.
+    leaky = fit_speaker_normaliser(feats, spk)
+    assert not np.allclose(leaky.global_std, norm.global_std)
+
+
+def test_unknown_speaker_needs_its_own_mean():
+    rng = np.random.default_rng(2)
+    feats, spk = _speakers(rng)
+    norm = fit_speaker_normaliser(feats, spk)
+    new = [rng.normal(7.0, 2.0, size=(100, 6)) for _ in range(2)]
+    with pytest.raises(KeyError, match="with_group"):
+        norm.apply(new[0], "stranger")
+    norm2 = norm.with_group("stranger", new)
+    z = np.concatenate([norm2.apply(x, "stranger") for x in new])
+    np.testing.assert_allclose(z.mean(axis=0), 0.0, atol=1e-10)
+    np.testing.assert_array_equal(norm2.scales["stranger"], norm.global_std)
+    assert "stranger" not in norm.groups  # the original is unchanged
+
+
+def test_json_round_trip():
+    rng = np.random.default_rng(3)
+    feats, spk = _speakers(rng)
+    norm = fit_speaker_normaliser(feats, spk)
+    text = json.dumps({"normaliser": norm.to_dict()})  # travels in a model file's metadata
+    back = SpeechNormaliser.from_dict(json.loads(text)["normaliser"])
+    np.testing.assert_array_equal(back.apply(feats[0], spk[0]), norm.apply(feats[0], spk[0]))
+    assert back.feature_names == norm.feature_names and back.mode == "speaker"
+    assert SpeechNormaliser.from_json(norm.to_json()).groups == norm.groups
+    with pytest.raises(ValueError, match="not a speech normaliser"):
+        SpeechNormaliser.from_dict({"format": "something else"})
+
+
+def test_synthetic_mode_matches_neutral_natural_std():
+    rng = np.random.default_rng(4)
+    feats, spk = _speakers(rng, n_utts=6)
+    natural = fit_speaker_normaliser(feats, spk)
+    neutral = [i for i in range(len(feats)) if i % 2 == 0]  # the "neutral" sentences
+    neu_x, neu_s = [feats[i] for i in neutral], [spk[i] for i in neutral]
+    target = np.concatenate([natural.apply(x, s) for x, s in zip(neu_x, neu_s, strict=True)]).std(
+        axis=0
+    )
+    tts, voices = [], []
+    for v, (level, spread) in enumerate([(100.0, 0.3), (-20.0, 5.0)]):
+        for _ in range(3):
+            tts.append(level + spread * rng.normal(size=(120, 6)))
+            voices.append(f"voice{v}")
+    syn = fit_synthetic_normaliser(tts, voices, natural, neu_x, neu_s)
+    assert syn.mode == "synthetic"
+    for v in ("voice0", "voice1"):
+        z = np.concatenate([syn.apply(x, g) for x, g in zip(tts, voices, strict=True) if g == v])
+        np.testing.assert_allclose(z.mean(axis=0), 0.0, atol=1e-10)
+        np.testing.assert_allclose(z.std(axis=0), target, rtol=1e-10)
+    back = SpeechNormaliser.from_dict(json.loads(json.dumps(syn.to_dict())))
+    np.testing.assert_allclose(back.apply(tts[0], "voice0"), syn.apply(tts[0], "voice0"))
+    # A new voice added later is matched to the same target.
+    extra = [3.0 + 0.1 * rng.normal(size=(200, 6))]
+    z = back.with_group("voice2", extra).apply(extra[0], "voice2")
+    np.testing.assert_allclose(z.std(axis=0), target, rtol=1e-10)
+    with pytest.raises(ValueError, match="speaker-mode"):
+        fit_synthetic_normaliser(tts, voices, syn, neu_x, neu_s)
+
+
+def test_bad_fits():
+    with pytest.raises(ValueError, match="no training"):
+        fit_speaker_normaliser([], [])
+    with pytest.raises(ValueError, match="group labels"):
+        fit_speaker_normaliser([np.zeros((3, 6))], ["a", "b"])

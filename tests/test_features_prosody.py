@@ -1,0 +1,195 @@
+"""Praat prosody on the 120 fps grid: F0 oracles, frame alignment, gaps, bad input, speed."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import parselmouth
+import pytest
+from corpus_fixtures import SR, harmonic, vibrato, write_wav
+
+from hmjax.features import BadInputError, frame_count, prosody, read_wav
+
+
+def _interior(times, duration, margin=0.05):
+    return (times > margin) & (times < duration - margin)
+
+
+@pytest.mark.parametrize("f0", [110.0, 150.0, 220.0])
+def test_f0_of_harmonic_signal_with_vibrato_within_one_percent(f0):
+    duration = 1.5
+    x, f0_fn = harmonic(vibrato(f0, depth=0.02, rate_hz=5.0), duration)
+    out = prosody(x, SR)
+    times = out["times"]
+    inside = _interior(times, duration)
+    rel = np.abs(out["f0_hz"][inside] / f0_fn(times[inside]) - 1.0)
+    assert rel.max() < 0.01
+    assert out["voiced"][inside].all()
+    # The speech vector's F0 column is the same contour (Hz by default).
+    np.testing.assert_allclose(out["speech"][:, 0], out["f0_hz"])
+    assert out["speech"].shape == (frame_count(x.size, SR), 6)
+    assert np.isfinite(out["speech"]).all()
+
+
+def test_frames_are_the_120fps_grid_and_f0_glide_is_not_shifted():
+    # Linear glide of 200 Hz/s: a one-frame (8.3 ms) shift would be a 1.7 Hz error.
+    duration = 1.2
+    x, f0_fn = harmonic(lambda t: 120.0 + 200.0 * t, duration)
+    out = prosody(x, SR)
+    np.testing.assert_array_equal(out["times"], np.arange(len(out["times"])) / 120.0)
+    inside = _interior(out["times"], duration)
+    err = out["f0_hz"][inside] - f0_fn(out["times"][inside])
+    assert np.abs(err).max() < 0.2  # measured 0.02 Hz
+
+
+def test_resampling_uses_each_praat_objects_own_frame_times():
+    duration = 1.0
+    x, _ = harmonic(lambda t: 130.0 + 80.0 * t + 10 * np.sin(2 * np.pi * 3 * t), duration)
+    x *= np.linspace(0.2, 1.0, x.size)  # changing loudness, so intensity varies
+    out = prosody(x, SR)
+    sound = parselmouth.Sound(x, sampling_frequency=SR)
+    pitch = sound.to_pitch_ac(time_step=1 / 60, pitch_floor=75.0, pitch_ceiling=500.0)
+    intensity = sound.to_intensity(minimum_pitch=80.0, time_step=1 / 60)
+    assert pitch.xs()[0] != intensity.xs()[0]  # the two grids do start at different times
+    checked = 0
+    for t, time_s in enumerate(out["times"]):
+        inside_pitch = pitch.xs()[0] <= time_s <= pitch.xs()[-1]
+        if inside_pitch:
+            expected = pitch.get_value_at_time(time_s)  # Praat's own linear interpolation
+            if np.isfinite(expected):
+                assert out["f0_hz"][t] == pytest.approx(expected, rel=1e-9)
+                checked += 1
+        if intensity.xs()[0] <= time_s <= intensity.xs()[-1]:
+            expected = intensity.get_value(time_s, parselmouth.ValueInterpolation.LINEAR)
+            assert out["intensity_db"][t] == pytest.approx(expected, rel=1e-9)
+    assert checked > 100
+
+
+def test_unvoiced_gap_is_interpolated_linearly_edges_held_and_flagged():
+    a, _ = harmonic(150.0, 0.5, seed=1)
+    b, _ = harmonic(200.0, 0.5, seed=2)
+    rng = np.random.default_rng(3)
+    lead = rng.normal(0, 1e-4, int(0.3 * SR))
+    gap = rng.normal(0, 1e-4, int(0.3 * SR))
+    x = np.concatenate([lead, a, gap, b])
+    out = prosody(x, SR)
+    t, f0, voiced = out["times"], out["f0_hz"], out["voiced"]
+    in_gap = (t > 0.85) & (t < 1.05)
+    assert not voiced[in_gap].any()
+    assert voiced[(t > 0.4) & (t < 0.75)].all() and voiced[(t > 1.15) & (t < 1.5)].all()
+    # Linear across the gap: constant slope, between the two voiced values.
+    assert np.all((f0[in_gap] > 150.0 * 0.99) & (f0[in_gap] < 200.0 * 1.01))
+    np.testing.assert_allclose(np.diff(f0[in_gap], 2), 0.0, atol=1e-6)
+    assert np.all(np.diff(f0[in_gap]) > 0)
+    # Leading unvoiced frames hold the first voiced value; its derivatives are zero there.
+    lead_frames = t < 0.25
+    np.testing.assert_allclose(f0[lead_frames], f0[lead_frames][0])
+    assert f0[lead_frames][0] == pytest.approx(150.0, rel=0.01)
+    np.testing.assert_allclose(out["speech"][lead_frames, 2], 0.0, atol=1e-9)
+    np.testing.assert_allclose(out["speech"][lead_frames, 4], 0.0, atol=1e-9)
+
+
+def test_derivatives_of_a_sinusoidal_contour():
+    # f(t) = 150 + 20 sin(2 pi 2 t): f' = 80 pi cos, f'' = -320 pi^2 sin.
+    duration = 1.5
+    x, _ = harmonic(lambda t: 150.0 + 20.0 * np.sin(4 * np.pi * t), duration)
+    out = prosody(x, SR)
+    t = out["times"]
+    inside = _interior(t, duration, margin=0.1)
+    d1 = 80 * np.pi * np.cos(4 * np.pi * t[inside])
+    d2 = -320 * np.pi**2 * np.sin(4 * np.pi * t[inside])
+    np.testing.assert_allclose(out["speech"][inside, 2], d1, atol=0.03 * np.abs(d1).max())
+    np.testing.assert_allclose(out["speech"][inside, 4], d2, atol=0.06 * np.abs(d2).max())
+
+
+def test_intensity_derivative_of_an_exponential_envelope():
+    # Amplitude e^{a t} gives intensity slope 20 a / ln(10) dB/s and zero curvature.
+    duration, a = 1.2, 2.0
+    x, _ = harmonic(150.0, duration)
+    t_samples = np.arange(x.size) / SR
+    x = x * 0.05 * np.exp(a * t_samples)
+    out = prosody(x, SR)
+    inside = _interior(out["times"], duration, margin=0.1)
+    slope = 20 * a / np.log(10)
+    np.testing.assert_allclose(out["speech"][inside, 3], slope, rtol=0.03)
+    assert np.abs(out["speech"][inside, 5]).max() < 0.05 * slope * 60
+
+
+def test_semitones_option():
+    x, _ = harmonic(vibrato(180.0, 0.05, 4.0), 1.0)
+    hz = prosody(x, SR)
+    st = prosody(x, SR, f0_unit="semitones", semitone_reference_hz=100.0)
+    np.testing.assert_array_equal(st["f0_hz"], hz["f0_hz"])
+    np.testing.assert_allclose(st["speech"][:, 0], 12 * np.log2(hz["f0_hz"] / 100.0), atol=0.01)
+    np.testing.assert_array_equal(st["speech"][:, 1], hz["speech"][:, 1])
+
+
+def test_num_frames_pads_by_holding_and_truncates():
+    x, _ = harmonic(150.0, 0.6)
+    full = prosody(x, SR)
+    assert len(full["times"]) == int(np.ceil(x.size * 120 / SR))
+    short = prosody(x, SR, num_frames=40)
+    np.testing.assert_array_equal(short["speech"], full["speech"][:40])
+    long = prosody(x, SR, num_frames=len(full["times"]) + 10)
+    np.testing.assert_array_equal(long["speech"][: len(full["times"])], full["speech"])
+    np.testing.assert_allclose(long["speech"][-10:, :2], np.tile(full["speech"][-1, :2], (10, 1)))
+    np.testing.assert_array_equal(long["speech"][-10:, 2:], 0.0)
+
+
+def test_integer_pcm_matches_float():
+    x, _ = harmonic(150.0, 0.6)
+    pcm = np.round(x * 32767).astype(np.int16)
+    a = prosody(pcm, SR)
+    b = prosody(pcm.astype(np.float64) / 32768.0, SR)
+    np.testing.assert_array_equal(a["speech"], b["speech"])
+
+
+def test_pitch_ceiling_is_used():
+    x, _ = harmonic(300.0, 0.8)
+    assert np.median(prosody(x, SR)["f0_hz"]) == pytest.approx(300.0, rel=0.01)
+    # With the ceiling under the true F0, Praat cannot report 300 Hz any more.
+    low = prosody(x, SR, pitch_ceiling=250.0)["f0_hz"]
+    assert np.all(low < 260.0)
+
+
+@pytest.mark.parametrize(
+    "waveform, message",
+    [
+        (np.zeros(SR), "all zeros"),
+        (np.zeros(0), "empty audio"),
+        (np.full(SR, np.nan), "NaN"),
+        (harmonic(150.0, 0.02)[0], "too short"),
+    ],
+)
+def test_bad_waveforms_raise_clear_errors(waveform, message):
+    with pytest.raises(BadInputError, match=message):
+        prosody(waveform, SR)
+
+
+def test_bad_options_and_shapes():
+    x, _ = harmonic(150.0, 0.5)
+    with pytest.raises(ValueError, match="1-D"):
+        prosody(np.stack([x, x]), SR)
+    with pytest.raises(TypeError):
+        prosody(x, SR, no_such_option=1)
+    with pytest.raises(ValueError, match="f0_unit"):
+        prosody(x, SR, f0_unit="mel")
+
+
+def test_no_voiced_frame_is_reported():
+    noise = np.random.default_rng(0).normal(0, 0.001, SR)
+    # Very strict voicing threshold: Praat finds no voiced frame in noise.
+    with pytest.raises(BadInputError, match="no voiced frame"):
+        prosody(noise, SR, voicing_threshold=0.99)
+
+
+def test_speed_at_least_100x_real_time_per_core(tmp_path):
+    duration = 30.0
+    x, _ = harmonic(vibrato(140.0, 0.05, 3.0), duration)
+    path = write_wav(tmp_path / "long.wav", x)
+    start = time.process_time()  # CPU time of this process: per core
+    waveform, sr = read_wav(path)
+    prosody(waveform, sr)
+    cpu = time.process_time() - start
+    assert duration / cpu >= 100.0, f"{duration / cpu:.0f}x real time"

@@ -1,0 +1,250 @@
+"""TTS backends: word timings against the audio and against pocketsphinx; bad input.
+
+festival and MaryTTS tests skip on machines without them; under CI (``CI`` set) a missing
+engine is a failure, since `.ci/system-packages` installs them.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import socket
+
+import numpy as np
+import parselmouth
+import pytest
+
+from hmjax.parallel.forced import force_align
+from hmjax.parallel.psola import AlignmentError
+from hmjax.tts import TTSError, festival, marytts, synthesize, synthesize_many
+
+# The default engine and the aligner are PyPI wheels (the ``tts`` extra); CI must have them.
+for _module in ("espeakng_loader", "pocketsphinx"):
+    if importlib.util.find_spec(_module) is None:
+        if os.environ.get("CI"):
+            raise ImportError(f"CI must install {_module} (pip install -e '.[tts,dev]')")
+        pytest.skip(
+            f"{_module} is not installed (pip install 'hmjax[tts]')", allow_module_level=True
+        )
+
+
+SENTENCES = [
+    "Hello world, this is a test of the speech synthesiser.",
+    "I really don't know what you mean by that.",
+    "She sold the old house near the river last summer.",
+]
+
+
+def require(reason: str | None) -> None:
+    """Skip when a tool is missing, except in CI, which must have it."""
+    if reason is None:
+        return
+    if os.environ.get("CI"):
+        pytest.fail(f"CI must provide this engine: {reason} (see .ci/system-packages)")
+    pytest.skip(reason)
+
+
+def speech_span(waveform: np.ndarray, sr: int) -> tuple[float, float]:
+    """First and last instant whose 10 ms energy is within 35 dB of the loudest frame."""
+    hop = int(0.01 * sr)
+    frames = waveform[: waveform.size // hop * hop].reshape(-1, hop)
+    db = 10 * np.log10((frames**2).mean(axis=1) + 1e-12)
+    loud = np.flatnonzero(db > db.max() - 35)
+    return loud[0] * 0.01, (loud[-1] + 1) * 0.01
+
+
+def check_timings(waveform, sr, words, text):
+    assert waveform.dtype == np.float32 and waveform.ndim == 1
+    assert isinstance(sr, int) and sr >= 16000
+    duration = waveform.size / sr
+    assert [w for w, _, _ in words] == [t.word for t in __import__("hmjax.tts").tts.tokenize(text)]
+    times = np.array([(s, e) for _, s, e in words])
+    assert (times[:, 1] > times[:, 0]).all(), f"zero-length word in {words}"
+    assert (np.diff(times.ravel()) >= -1e-9).all(), f"not monotone: {words}"
+    assert times.min() >= 0 and times.max() <= duration + 1e-6
+    # The words cover the speech: first start and last end at the speech's edges.
+    onset, offset = speech_span(waveform, sr)
+    # (An energy threshold misses weak onsets like /h/ and catches decay tails.)
+    assert abs(times[0, 0] - onset) < 0.08, (times[0, 0], onset)
+    assert abs(times[-1, 1] - offset) < 0.12, (times[-1, 1], offset)
+
+
+def median_f0(waveform, sr):
+    f0 = parselmouth.Sound(waveform.astype(float), sr).to_pitch_ac(pitch_ceiling=500.0)
+    f0 = f0.selected_array["frequency"]
+    return float(np.median(f0[f0 > 0]))
+
+
+def boundary_gap_ms(words, reference):
+    ours = np.array([(s, e) for _, s, e in words]).ravel()
+    theirs = np.array([(s, e) for _, s, e in reference]).ravel()
+    return float(np.median(np.abs(ours - theirs)) * 1000)
+
+
+# --- espeak ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("voice", ["en-us", "en-us+f3"])
+def test_espeak_timings_monotone_and_cover_audio(voice):
+    for text in SENTENCES:
+        waveform, sr, words = synthesize(text, voice)
+        check_timings(waveform, sr, words, text)
+
+
+def test_espeak_voices_differ_in_pitch_and_options_apply():
+    male, sr, _ = synthesize(SENTENCES[0], "en-us")
+    female, _, _ = synthesize(SENTENCES[0], "en-us+f3")
+    assert median_f0(female, sr) > 1.4 * median_f0(male, sr)
+    slow, _, slow_words = synthesize(SENTENCES[0], "en-us", rate=120)
+    assert slow.size > 1.3 * male.size
+    # Options do not leak into the next call.
+    again, _, _ = synthesize(SENTENCES[0], "en-us")
+    assert abs(again.size - male.size) < 0.01 * male.size
+
+
+def test_espeak_numbers_and_contractions_keep_written_tokens():
+    text = "It's 42 degrees, isn't it?"
+    waveform, sr, words = synthesize(text)
+    assert [w for w, _, _ in words] == ["It's", "42", "degrees", "isn't", "it"]
+    check_timings(waveform, sr, words, text)
+    # "42" is spoken as two words: its interval must be much longer than "it".
+    assert (words[1][2] - words[1][1]) > 2 * (words[4][2] - words[4][1])
+
+
+def test_espeak_agrees_with_pocketsphinx():
+    gaps = []
+    for text in SENTENCES:
+        waveform, sr, words = synthesize(text)
+        gaps.append(boundary_gap_ms(words, force_align(waveform, sr, text)))
+    assert np.median(gaps) < 50, gaps
+
+
+# --- festival -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("voice", ["kal_diphone", "cmu_us_slt_arctic_hts"])
+def test_festival_batch_timings(voice):
+    require(festival.available())
+    results = synthesize_many(SENTENCES, voice, backend="festival")
+    for text, result in zip(SENTENCES, results, strict=True):
+        assert not isinstance(result, Exception), result
+        check_timings(*result, text)
+    gaps = [
+        boundary_gap_ms(r[2], force_align(r[0], r[1], t))
+        for t, r in zip(SENTENCES, results, strict=True)
+    ]
+    assert np.median(gaps) < 50, gaps
+
+
+def test_festival_quotes_punctuation_and_segmentless_words():
+    require(festival.available())
+    text = 'He said "John\'s back\\slash" - twice!'
+    waveform, sr, words = synthesize(text, "male", backend="festival")
+    assert [w for w, _, _ in words] == ["He", "said", "John's", "back\\slash", "twice"]
+    check_timings(waveform, sr, words, text)
+
+
+def test_festival_batch_reports_bad_sentence_and_keeps_others():
+    require(festival.available())
+    results = synthesize_many([SENTENCES[0], "?!", SENTENCES[1]], backend="festival")
+    assert isinstance(results[1], TTSError) and "only punctuation" in str(results[1])
+    assert not isinstance(results[0], Exception) and not isinstance(results[2], Exception)
+
+
+# --- MaryTTS --------------------------------------------------------------------------
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def mary_url():
+    require(marytts.server_available())
+    port = _free_port()
+    proc = marytts.start_server(port=port)
+    try:
+        yield f"http://127.0.0.1:{port}"
+    finally:
+        marytts.stop_server(proc)
+    assert proc.poll() is not None
+
+
+@pytest.mark.slow
+def test_marytts_real_server(mary_url):
+    for text in SENTENCES + ["It's 42 degrees."]:
+        waveform, sr, words = synthesize(text, backend="marytts", base_url=mary_url)
+        check_timings(waveform, sr, words, text)
+        # Summed phone + pause durations account for the whole audio.
+        assert sr == 48000
+    gap = boundary_gap_ms(words, force_align(waveform, sr, "It's 42 degrees."))
+    assert gap < 50
+    with pytest.raises(TTSError, match="only punctuation"):
+        synthesize("...", backend="marytts", base_url=mary_url)
+
+
+def test_marytts_bad_url_is_a_clear_error():
+    with pytest.raises(TTSError, match="cannot reach server at 'http://127.0.0.1:9'"):
+        synthesize("Hello there.", backend="marytts", base_url="http://127.0.0.1:9")
+    with pytest.raises(TTSError, match="cannot reach server"):
+        synthesize("Hello there.", backend="marytts", base_url="not a url")
+
+
+def test_marytts_maryxml_pauses_are_summed():
+    xml = (
+        b'<maryxml xmlns="http://mary.dfki.de/2002/MaryXML"><p><s><phrase>'
+        b'<t>one<syllable><ph d="100" end="0.1" p="w"/><ph d="50" end="0.15" p="n"/>'
+        b'</syllable></t><t>,</t><boundary duration="300"/>'
+        b'<mtu orig="42"><t>forty<syllable><ph d="200" end="0.35" p="f"/></syllable></t>'
+        b'<t>two<syllable><ph d="100" end="0.45" p="t"/></syllable></t></mtu>'
+        b'<boundary duration="400"/></phrase></s></p></maryxml>'
+    )
+    times = marytts.token_times(xml)
+    assert [n for n, _, _ in times] == ["one", ",", "42"]
+    np.testing.assert_allclose([times[0][1:], times[2][1:]], [[0.0, 0.15], [0.45, 0.75]])
+
+
+# --- bad input ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("backend", ["espeak", "festival", "marytts"])
+def test_empty_and_punctuation_only_sentences(backend):
+    options = {"base_url": "http://127.0.0.1:9"} if backend == "marytts" else {}
+    with pytest.raises(TTSError, match="empty sentence"):
+        synthesize("   ", backend=backend, **options)
+    with pytest.raises(TTSError, match=r"'\?! \.\.\.' has no words \(only punctuation\)"):
+        synthesize("?! ...", backend=backend, **options)
+
+
+def test_unknown_backend_voice_option():
+    with pytest.raises(TTSError, match="unknown TTS backend 'sapi'"):
+        synthesize("Hi.", backend="sapi")
+    with pytest.raises(TTSError, match="unknown voice 'xx-nope'"):
+        synthesize("Hi.", "xx-nope")
+    with pytest.raises(TTSError, match="unknown option 'speed'"):
+        synthesize("Hi.", speed=3)
+    with pytest.raises(TTSError, match="festival: unknown voice 'robot'"):
+        festival._voice_command("robot")
+
+
+def test_oov_word_is_reported_or_pronounced():
+    text = "The zorblax jumped."
+    waveform, sr, words = synthesize(text)
+    with pytest.raises(AlignmentError, match=r"out-of-vocabulary words \['zorblax'\]"):
+        force_align(waveform, sr, text, oov="error")
+    aligned = force_align(waveform, sr, text)  # espeak pronunciation mapped to CMU
+    assert [w for w, _, _ in aligned] == ["The", "zorblax", "jumped"]
+    assert boundary_gap_ms(words, aligned) < 50
+    # Once added, the word is still reported in "error" mode.
+    with pytest.raises(AlignmentError, match="zorblax"):
+        force_align(waveform, sr, text, oov="error")
+
+
+def test_espeak_phoneme_without_cmu_equivalent_is_reported():
+    from hmjax.parallel.forced import espeak_to_cmu
+
+    assert espeak_to_cmu(["h", "@", "l", "'oU"]) == "HH AH L OW"
+    with pytest.raises(AlignmentError, match="'Q!' has no CMU equivalent"):
+        espeak_to_cmu(["Q!"])
