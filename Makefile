@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.hmjax-installed
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test test-fast bench bench-quick lint clean
+.PHONY: setup demo test test-fast bench bench-quick bench-features lint clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -33,6 +33,9 @@ bench: $(STAMP)
 
 bench-quick: $(STAMP)
 	$(PY) benchmarks/em_speed.py --quick
+
+bench-features: $(STAMP)
+	$(PY) benchmarks/feature_speed.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check hmjax experiments tests benchmarks

@@ -45,6 +45,11 @@ def make_data(num_utts: int, seed: int = 0):
 
 
 def peak_mb() -> float:
+    """Peak resident memory of this process (VmHWM; ru_maxrss would survive exec)."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 

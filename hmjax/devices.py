@@ -24,9 +24,8 @@ def set_host_device_count(count: int) -> None:
     if count < 1:
         raise ValueError(f"host device count must be >= 1, got {count}")
     flag = f"--xla_force_host_platform_device_count={count}"
-    flags = re.sub(
-        r"--xla_force_host_platform_device_count=\d+", "", os.environ.get("XLA_FLAGS", "")
-    )
+    previous = os.environ.get("XLA_FLAGS")
+    flags = re.sub(r"--xla_force_host_platform_device_count=\d+", "", previous or "")
     os.environ["XLA_FLAGS"] = (flags + " " + flag).strip()
     import jax
 
@@ -35,6 +34,10 @@ def set_host_device_count(count: int) -> None:
     except (AttributeError, RuntimeError):
         pass  # older JAX reads only XLA_FLAGS; a started backend is caught below
     if len(jax.devices("cpu")) != count:
+        if previous is None:  # leave the environment as it was
+            os.environ.pop("XLA_FLAGS")
+        else:
+            os.environ["XLA_FLAGS"] = previous
         raise RuntimeError(
             f"JAX already started with {len(jax.devices('cpu'))} CPU device(s); call "
             "hmjax.set_host_device_count before any JAX computation (or set XLA_FLAGS="

@@ -30,7 +30,7 @@ from hmjax.emissions import (
     featurize,
     num_features,
 )
-from hmjax.inference import forward_backward, scaled_emissions
+from hmjax.inference import hmm_expected_stats
 from hmjax.params import JDBNParams, check_params
 
 
@@ -97,26 +97,25 @@ def e_step(params: JDBNParams, batch: Batch, features: Features | None = None) -
     """
     if features is None:
         features = featurize(batch)
-    num_states = params.num_states
-    log_likelihoods = features.matrix @ feature_coefficients(params, features)
-    b, shift = scaled_emissions(log_likelihoods)
-    alphas, betas, norms, xi_sum = forward_backward(
-        params.initial_probs, params.transition_matrix, b, batch.starts, batch.mask
+    weighted, trans_counts, marginal_loglik = hmm_expected_stats(
+        params.initial_probs,
+        params.transition_matrix,
+        feature_coefficients(params, features),
+        features.matrix,
+        batch.starts,
+        batch.mask,
     )
-    gamma = (alphas * betas).reshape(-1, num_states)
-    # Padded rows of the feature matrix are zero, so they drop out of this product.
-    weighted = gamma.T @ features.matrix.reshape(gamma.shape[0], -1)
     split = FEATURE_OFFSET + num_features(params.speech_dim)
     head = None
     if features.head_center is not None:
         head = _moments(weighted[:, split:], features.head_center)
     return SuffStats(
         initial_counts=weighted[:, 1],
-        trans_counts=xi_sum * params.transition_matrix,
+        trans_counts=trans_counts,
         state_counts=weighted[:, 0],
         speech=_moments(weighted[:, FEATURE_OFFSET:split], features.speech_center),
         head=head,
-        marginal_loglik=jnp.sum(jnp.where(batch.mask, jnp.log(norms) + shift, 0.0)),
+        marginal_loglik=marginal_loglik,
     )
 
 
@@ -195,7 +194,7 @@ def _sharded_e_step(params, batch, features):
     mesh = jax.sharding.Mesh(np.array(jax.local_devices()), ("lanes",))
     lanes = P(None, "lanes")
     batch_spec = Batch(lanes, None if batch.head is None else lanes, lanes, lanes)
-    features_spec = Features(lanes, P(), None if features.head_center is None else P())
+    features_spec = Features(P(None, None, "lanes"), P(), None if features.head_center is None else P())
 
     def local(params, batch, features):
         stats = e_step(params, batch, features)

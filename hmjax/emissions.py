@@ -79,15 +79,15 @@ def emission_log_probs(params: JDBNParams, speech, head=None):
 
 
 class Features(NamedTuple):
-    """Per-frame features of a packed batch, fixed for a whole EM run.
+    r"""Per-frame features of a packed batch, fixed for a whole EM run.
 
-    ``matrix`` has, per frame, the columns ``[1, is_start, phi(speech), phi(head)]`` and is
-    all zeros on padded frames, so one product ``gamma^T matrix`` gives the state counts,
-    the initial-state counts and the moments, and ``matrix @ W`` the log-densities
-    (0 on padded frames, which the forward-backward treats as unobserved).
+    ``matrix`` has, per frame, the features ``[1, is_start, phi(speech), phi(head)]`` and
+    is all zeros on padded frames, so $\sum_t \gamma_t \phi_t^\top$ holds the state
+    counts, the initial-state counts and the moments, and $W^\top \phi_t$ the
+    log-densities. It is laid out lanes-last for :func:`hmjax.inference.hmm_expected_stats`.
 
     Attributes:
-        matrix: ``(lane_length, num_lanes, 2 + num_features(Ds) [+ num_features(Dh)])``.
+        matrix: ``(lane_length, 2 + num_features(Ds) [+ num_features(Dh)], num_lanes)``.
         speech_center: ``(Ds,)`` mean of the batch's speech frames.
         head_center: ``(Dh,)`` mean of its head frames, or ``None`` (speech only).
     """
@@ -120,7 +120,7 @@ def featurize(batch) -> Features:
         c_h = _masked_mean(batch.head, batch.mask)
         parts.append(quadratic_features(batch.head, c_h))
     matrix = jnp.where(batch.mask[..., None], jnp.concatenate(parts, axis=-1), 0.0)
-    return Features(matrix, c_s, c_h)
+    return Features(jnp.swapaxes(matrix, 1, 2), c_s, c_h)
 
 
 def feature_coefficients(params: JDBNParams, features: Features):

@@ -143,6 +143,73 @@ def forward_backward(initial_probs, transition_matrix, b, starts, mask):
     return alphas, betas, norms, xi_sum
 
 
+def hmm_expected_stats(
+    initial_probs: Probs,
+    transition_matrix: TransitionMatrix,
+    weights: jax.Array,
+    features: jax.Array,
+    starts: jax.Array,
+    mask: jax.Array,
+) -> tuple[jax.Array, TransitionMatrix, Scalar]:
+    r"""Forward-backward fused with emissions and statistics, for emissions linear in features.
+
+    For $\log b_t(k) = (W^	op \phi_t)_k$ (Gaussians, see :mod:`hmjax.emissions`) the E-step
+    needs only $\sum_t \gamma_t \phi_t^	op$, the expected transitions and $\log p$. This
+    computes them in one forward and one backward scan over lanes-last arrays, recomputing
+    $b_t$ from $\phi_t$ in each pass instead of storing it, so the only per-frame array
+    kept is $\hatlpha$. It is the same scaled recursion as :func:`hmm_smoother`, laid out
+    so that each step is a few small matrix products over contiguous lanes.
+
+    Args:
+        initial_probs, transition_matrix: the chain.
+        weights: ``(F, K)``.
+        features: ``(T, F, B)``: $\phi_t$ of each lane; zero on padded frames.
+        starts, mask: ``(T, B)`` as in :func:`hmm_smoother` (padding at lane ends).
+
+    Returns:
+        ``(sum_t gamma_t phi_t^T (K, F), expected transition counts (K, K), log p)``.
+    """
+    dtype = features.dtype
+    num_states, num_lanes = initial_probs.shape[0], features.shape[2]
+    weights_t = weights.T
+    tiny = jnp.finfo(dtype).tiny
+
+    def forward(alpha_prev, inputs):
+        phi_t, start_t = inputs
+        log_b = weights_t @ phi_t
+        shift = log_b.max(0)
+        pred = jnp.where(start_t, initial_probs[:, None], transition_matrix.T @ alpha_prev)
+        u = (pred + tiny) * jnp.exp(log_b - shift)
+        c = u.sum(0)
+        alpha = u / c
+        return alpha, (alpha, jnp.log(c) + shift)
+
+    init = jnp.broadcast_to(initial_probs[:, None], (num_states, num_lanes))
+    _, (alphas, log_norms) = lax.scan(forward, init, (features, starts))
+    last = _last_frames(starts, mask)
+
+    def backward(carry, inputs):
+        beta_next, b_over_c_next, xi_sum, stats = carry
+        phi_t, alpha_t, log_norm_t, last_t = inputs
+        w = jnp.where(last_t, 0.0, b_over_c_next * beta_next)
+        beta = jnp.where(last_t, 1.0, transition_matrix @ w)
+        xi_sum = xi_sum + alpha_t @ w.T
+        stats = stats + (alpha_t * beta) @ phi_t.T
+        b_over_c = jnp.exp(weights_t @ phi_t - log_norm_t)  # b_t / c_t for step t - 1
+        return (beta, b_over_c, xi_sum, stats), None
+
+    init = (
+        jnp.ones((num_states, num_lanes), dtype),
+        jnp.zeros((num_states, num_lanes), dtype),
+        jnp.zeros((num_states, num_states), dtype),
+        jnp.zeros((num_states, features.shape[1]), dtype),
+    )
+    (_, _, xi_sum, stats), _ = lax.scan(
+        backward, init, (features, alphas, log_norms, last), reverse=True
+    )
+    return stats, xi_sum * transition_matrix, jnp.sum(jnp.where(mask, log_norms, 0.0))
+
+
 def hmm_smoother(
     initial_probs: Probs,
     transition_matrix: TransitionMatrix,

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import parselmouth
 import pytest
-from corpus_fixtures import SR, harmonic, vibrato, write_wav
+from corpus_fixtures import SR, harmonic, vibrato
 
-from hmjax.features import BadInputError, frame_count, prosody, read_wav
+from hmjax.features import BadInputError, frame_count, prosody
 
 
 def _interior(times, duration, margin=0.05):
@@ -182,14 +180,3 @@ def test_no_voiced_frame_is_reported():
     # Very strict voicing threshold: Praat finds no voiced frame in noise.
     with pytest.raises(BadInputError, match="no voiced frame"):
         prosody(noise, SR, voicing_threshold=0.99)
-
-
-def test_speed_at_least_100x_real_time_per_core(tmp_path):
-    duration = 30.0
-    x, _ = harmonic(vibrato(140.0, 0.05, 3.0), duration)
-    path = write_wav(tmp_path / "long.wav", x)
-    start = time.process_time()  # CPU time of this process: per core
-    waveform, sr = read_wav(path)
-    prosody(waveform, sr)
-    cpu = time.process_time() - start
-    assert duration / cpu >= 100.0, f"{duration / cpu:.0f}x real time"

@@ -7,6 +7,7 @@ import pytest
 from reference import brute_force
 
 from hmjax.inference import (
+    hmm_expected_stats,
     hmm_filter,
     hmm_posterior_mode,
     hmm_posterior_sample,
@@ -130,3 +131,26 @@ def test_zero_transitions_do_not_produce_nan(rng):
     ll = jnp.array([[0.0, -1.0], [-200.0, 0.0], [-200.0, 0.0]])
     post = hmm_smoother(pi, a, ll)
     assert np.all(np.isfinite(post.smoothed_probs)) and np.isfinite(post.marginal_loglik)
+
+
+def test_fused_expected_stats_equal_smoother_statistics(x64, rng):
+    """hmm_expected_stats (lanes-last, emissions from features) == hmm_smoother + sums."""
+    k, f, t, b = 3, 4, 11, 3
+    pi = jnp.asarray(rng.dirichlet(np.ones(k)))
+    a = jnp.asarray(rng.dirichlet(np.ones(k), k))
+    weights = jnp.asarray(rng.normal(size=(f, k)))
+    phi = rng.normal(size=(t, b, f))
+    mask = np.ones((t, b), bool)
+    mask[8:, 1] = False  # lane 1 ends with padding
+    starts = np.zeros((t, b), bool)
+    starts[0] = True
+    starts[5, 0] = True  # lane 0 holds two sequences
+    phi[~mask] = 0.0
+    post = hmm_smoother(pi, a, jnp.asarray(phi) @ weights, jnp.asarray(starts), jnp.asarray(mask))
+    stats, trans, loglik = hmm_expected_stats(
+        pi, a, weights, jnp.asarray(np.swapaxes(phi, 1, 2)), jnp.asarray(starts), jnp.asarray(mask)
+    )
+    expected = np.einsum("tbk,tbf->kf", np.asarray(post.smoothed_probs), phi)
+    np.testing.assert_allclose(stats, expected, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(trans, post.trans_counts, rtol=1e-10)
+    np.testing.assert_allclose(loglik, post.marginal_loglik, rtol=1e-12)
