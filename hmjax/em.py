@@ -194,7 +194,9 @@ def _sharded_e_step(params, batch, features):
     mesh = jax.sharding.Mesh(np.array(jax.local_devices()), ("lanes",))
     lanes = P(None, "lanes")
     batch_spec = Batch(lanes, None if batch.head is None else lanes, lanes, lanes)
-    features_spec = Features(P(None, None, "lanes"), P(), None if features.head_center is None else P())
+    features_spec = Features(
+        P(None, None, "lanes"), P(), None if features.head_center is None else P()
+    )
 
     def local(params, batch, features):
         stats = e_step(params, batch, features)
