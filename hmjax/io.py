@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hmjax.params import JDBNParams, check_params, make_params
+from hmjax.params import JDBNParams, check_params, make_params, param_shapes
 
 FORMAT = "hmjax-jdbn"
 FORMAT_VERSION = 1
@@ -104,15 +104,7 @@ def load(path) -> tuple[JDBNParams, dict]:
         if missing:
             raise ValueError(f"{path}: model file lacks arrays {missing}")
         arrays = {f: data[f] for f in JDBNParams._fields}
-    k, ds, dh = header["num_states"], header["speech_dim"], header["head_dim"]
-    expected = {
-        "initial_probs": (k,),
-        "transition_matrix": (k, k),
-        "speech_means": (k, ds),
-        "speech_covs": (k, ds, ds),
-        "head_means": (k, dh),
-        "head_covs": (k, dh, dh),
-    }
+    expected = param_shapes(header["num_states"], header["speech_dim"], header["head_dim"])
     for name, shape in expected.items():
         if arrays[name].shape != shape:
             raise ValueError(

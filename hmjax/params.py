@@ -62,6 +62,19 @@ def make_params(
     return JDBNParams(*(jnp.asarray(np.asarray(f), dtype=dtype) for f in fields))
 
 
+def param_shapes(num_states: int, speech_dim: int, head_dim: int) -> dict[str, tuple]:
+    """The shape of every :class:`JDBNParams` field."""
+    k, ds, dh = num_states, speech_dim, head_dim
+    return {
+        "initial_probs": (k,),
+        "transition_matrix": (k, k),
+        "speech_means": (k, ds),
+        "speech_covs": (k, ds, ds),
+        "head_means": (k, dh),
+        "head_covs": (k, dh, dh),
+    }
+
+
 def check_params(params: JDBNParams, *, where: str = "parameters", atol: float = 1e-4) -> None:
     """Raise ``ValueError`` naming the field if ``params`` is not a valid jDBN-3 model.
 
@@ -71,15 +84,7 @@ def check_params(params: JDBNParams, *, where: str = "parameters", atol: float =
     p = JDBNParams(*(np.asarray(f, dtype=np.float64) for f in params))
     k = p.initial_probs.shape[0] if p.initial_probs.ndim == 1 else -1
     ds, dh = p.speech_means.shape[-1], p.head_means.shape[-1]
-    expected = {
-        "initial_probs": (k,),
-        "transition_matrix": (k, k),
-        "speech_means": (k, ds),
-        "speech_covs": (k, ds, ds),
-        "head_means": (k, dh),
-        "head_covs": (k, dh, dh),
-    }
-    for name, shape in expected.items():
+    for name, shape in param_shapes(k, ds, dh).items():
         value = getattr(p, name)
         if value.shape != shape or k < 1:
             raise ValueError(f"{where}: {name} has shape {value.shape}, expected {shape}")
