@@ -19,6 +19,7 @@ COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
         "hmjax.parallel.builder",
         "build the time-aligned TTS parallel corpus",
     ),
+    (("corpus", "demo"), "hmjax.corpus.demo", "write the SIMULATED IEMOCAP-shaped demo corpus"),
 ]
 
 

@@ -31,7 +31,7 @@ def synthesize(
             and festival; MaryTTS serves only the female ``cmu-slt-hsmm``); ``"en-us+f3"``
             selects the female voice of espeak and festival.
         backend: ``"espeak"``, ``"festival"`` or ``"marytts"``.
-        **options: Backend options: espeak ``rate``, ``pitch``, ``range``, ``volume``,
+        **options: Backend options: espeak ``rate``, ``pitch``, ``range``, ``volume``, ``ssml``,
             ``word_gap``; festival ``timeout_s``; marytts ``base_url``, ``timeout_s``.
 
     Returns:

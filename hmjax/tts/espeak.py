@@ -10,6 +10,7 @@ phoneme events instead; pause phonemes (``_``, ``_:``) end a word.
 from __future__ import annotations
 
 import ctypes
+import re
 import threading
 from typing import NamedTuple
 
@@ -32,6 +33,7 @@ _INIT_DONT_EXIT = 0x8000
 _POS_CHARACTER = 1
 _CHARS_UTF8 = 0x1
 _ENDPAUSE = 0x1000
+_SSML = 0x10
 # espeak_PARAMETER
 _PARAMETERS = {"rate": 1, "volume": 2, "pitch": 3, "range": 4, "word_gap": 7}
 
@@ -124,7 +126,9 @@ class _Engine:
             i += 1
         return 0  # 0 = continue
 
-    def run(self, text: str, voice: str, options: dict) -> tuple[np.ndarray, list[Event]]:
+    def run(
+        self, text: str, voice: str, options: dict, ssml: bool = False
+    ) -> tuple[np.ndarray, list[Event]]:
         with self.lock:
             self._load()
             if self.lib.espeak_SetVoiceByName(voice.encode()) != 0:
@@ -136,8 +140,9 @@ class _Engine:
             self._chunks, self._events = [], []
             data = text.encode("utf-8")
             buf = ctypes.create_string_buffer(data)
+            flags = _CHARS_UTF8 | _ENDPAUSE | (_SSML if ssml else 0)
             status = self.lib.espeak_Synth(
-                buf, len(data) + 1, 0, _POS_CHARACTER, 0, _CHARS_UTF8 | _ENDPAUSE, None, None
+                buf, len(data) + 1, 0, _POS_CHARACTER, 0, flags, None, None
             )
             # Restore defaults so options do not leak into the next call.
             for name in options:
@@ -238,12 +243,28 @@ def _share_merged(tokens, starts, ends, count_phonemes) -> None:
             first = last
 
 
-def synthesize(text: str, voice: str = "en-us", **options) -> tuple[np.ndarray, int, list[Word]]:
+def strip_markup(text: str) -> str:
+    """``text`` with every ``<...>`` tag blanked out by spaces (character offsets kept).
+
+    espeak's SSML events count characters of the marked-up input, so the word tokens of
+    the blanked text sit at the offsets the events report.
+    """
+    return _TAG.sub(lambda m: " " * len(m.group(0)), text)
+
+
+_TAG = re.compile(r"<[^<>]*>")
+
+
+def synthesize(
+    text: str, voice: str = "en-us", *, ssml: bool = False, **options
+) -> tuple[np.ndarray, int, list[Word]]:
     """Synthesise one sentence with espeak-ng.
 
     Args:
         text: The sentence (UTF-8 text; several clauses are fine).
         voice: An espeak voice name, e.g. ``"en-us"`` (male) or ``"en-us+f3"`` (female).
+        ssml: ``text`` is SSML (``<prosody>``, ``<emphasis>``, ``<break>``; no entities);
+            the words are those of the text between the tags.
         **options: ``rate`` (words/min), ``pitch``, ``range`` (0-100), ``volume``,
             ``word_gap`` (units of 10 ms).
 
@@ -253,15 +274,16 @@ def synthesize(text: str, voice: str = "en-us", **options) -> tuple[np.ndarray, 
     Raises:
         TTSError: empty or word-less sentence, unknown voice or option, engine failure.
     """
-    check_sentence(text)
-    audio, events = _ENGINE.run(text, voice, options)
+    plain = strip_markup(text) if ssml else text
+    check_sentence(plain)
+    audio, events = _ENGINE.run(text, voice, options, ssml)
     if audio.size == 0:
         raise TTSError(f"espeak: no audio for sentence {text!r}")
     rate = _ENGINE.sample_rate
     waveform = (audio.astype(np.float32) / 32768.0).astype(np.float32)
     duration = waveform.size / rate
-    words = word_times(text, events, duration, lambda w: len(phonemes(w, voice)))
-    return waveform, rate, check_words(text, words, duration, "espeak")
+    words = word_times(plain, events, duration, lambda w: len(phonemes(w, voice)))
+    return waveform, rate, check_words(plain, words, duration, "espeak")
 
 
 def phonemes(word: str, voice: str = "en-us") -> list[str]:
