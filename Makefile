@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.hmjax-installed
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test test-fast bench bench-quick bench-features lint clean
+.PHONY: setup demo test test-fast bench bench-quick bench-features bench-protocol lint clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -36,6 +36,9 @@ bench-quick: $(STAMP)
 
 bench-features: $(STAMP)
 	$(PY) benchmarks/feature_speed.py
+
+bench-protocol: $(STAMP)
+	$(PY) benchmarks/protocol_speed.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check hmjax experiments tests benchmarks

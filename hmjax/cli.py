@@ -36,6 +36,12 @@ def _build_parser() -> tuple[argparse.ArgumentParser, dict[tuple[str, ...], str]
     }
     modules: dict[tuple[str, ...], str] = {}
     demo = groups[()].add_parser("demo", help="run the main job on the built-in simulated corpus")
+    demo.add_argument("--out", default="outputs/demo", help="results folder (outputs/demo)")
+    demo.add_argument("--data-dir", default="outputs/data", help="corpora folder (outputs/data)")
+    demo.add_argument("--minutes", type=float, default=30.0, help="simulated audio minutes (30)")
+    demo.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    demo.add_argument("--no-grid", action="store_true", help="skip the states x iterations grid")
+    demo.add_argument("--quiet", action="store_true", help="no progress bars")
     demo.set_defaults(_path=("demo",))
     for path, module, help_text in COMMANDS:
         for depth in range(1, len(path)):
@@ -59,6 +65,25 @@ def _split_global(argv: list[str]) -> tuple[int | None, list[str]]:
             raise SystemExit(f"hmjax: --host-devices needs a positive integer, got {value!r}")
         devices = int(value)
     return devices, argv
+
+
+def _demo(args, devices: int | None) -> int:
+    """Table 1 and Figure 2 of the paper on the built-in SIMULATED corpus."""
+    if devices:
+        from hmjax.devices import set_host_device_count
+
+        set_host_device_count(devices)
+    from hmjax.protocol import run_demo
+
+    status = run_demo(
+        args.out,
+        minutes=args.minutes,
+        seed=args.seed,
+        data_dir=args.data_dir,
+        grid=not args.no_grid,
+        progress=not args.quiet,
+    )
+    return int(status or 0)
 
 
 def main(argv: list[str] | None = None) -> int:

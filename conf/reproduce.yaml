@@ -1,0 +1,26 @@
+# Table 1 (Sadoughi & Busso 2016, Sec. 5): five conditions x 5-fold speaker-disjoint CV.
+#   python experiments/reproduce.py experiment=quick paths.output_dir=DIR
+defaults:
+  - data: demo
+  - features: paper
+  - model: jdbn
+  - train: paper
+  - adapt: paper
+  - eval: paper
+  - launcher: basic
+  - paths: default
+  - _self_
+  - experiment: null
+
+task: reproduce
+# Also run the validation grid (Figure 2) before the CV; always on with model.select=grid.
+grid: false
+
+hydra:
+  run:
+    dir: ${paths.output_dir}/hydra/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: ${paths.output_dir}/hydra/multirun-${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

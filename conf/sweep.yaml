@@ -1,0 +1,26 @@
+# Figure 2 (Sec. 5.1): one state count of the states x iterations grid per job.
+#   python experiments/sweep.py -m model.num_states=range(8,28,2) eval.fold=0,1,2,3,4
+defaults:
+  - data: demo
+  - features: paper
+  - model: jdbn
+  - train: paper
+  - adapt: paper
+  - eval: paper
+  - launcher: basic
+  - paths: default
+  - _self_
+  - experiment: null
+
+task: sweep
+# eval.fold=null: the 80/20 speaker-disjoint validation split; an integer: CV fold f.
+grid: true
+
+hydra:
+  run:
+    dir: ${paths.output_dir}/hydra/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: ${paths.output_dir}/hydra/multirun-${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

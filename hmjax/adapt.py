@@ -1,0 +1,271 @@
+r"""MAP adaptation of the speech Gaussians to the parallel corpus (Sec. 4.3, eqs. 1-2).
+
+The model trained on natural speech is the prior; the adaptation data are the synthetic
+(TTS, time-aligned) sentences of the parallel corpus with the *original* head motion. Each
+iteration runs the jDBN E-step with the current model on (synthetic speech, original head)
+(:func:`hmjax.em.e_step`, the same :class:`~hmjax.em.SuffStats` as EM) and, for every
+state $i$ with expected count $n_i = \sum_t \gamma_{ti}$ and expected mean
+$\bar x_i = \sum_t \gamma_{ti} x_t / n_i$ of the new speech frames, sets
+
+$$\mu_i = \frac{n_p \mu_{p,i} + n_i \bar x_i}{n_p + n_i}
+  \qquad \text{(Eq. 1)}$$
+
+$$\Sigma_i = \frac{n_p\,[\Sigma_{p,i} + (\mu_{p,i} - \mu_i)(\mu_{p,i} - \mu_i)^\top]
+  + n_i (\bar x_i - \mu_i)(\bar x_i - \mu_i)^\top}{n_p + n_i}
+  \qquad \text{(Eq. 2, ``covariance_form="paper"``)}$$
+
+Only the speech Gaussians change; head Gaussians, initial and transition probabilities are
+the prior model's. The prior ($\mu_p, \Sigma_p$) stays the *initial* model over all
+iterations (Gauvain & Lee 1994); only the E-step posteriors move.
+
+Prior weight. Write $w_i = n_p / (n_p + n_i)$. The paper fixes $w_i = 0.5$ for every state
+(``prior_weight=0.5``, the default). The relevance-factor form of GMM-UBM adaptation
+(Reynolds et al. 2000) instead fixes $n_p = \tau$ (``relevance=tau``), so states that see
+many adaptation frames move further. ``prior_weight=1`` (or $\tau \to \infty$) returns the
+prior; ``prior_weight=0`` gives the maximum-likelihood estimate on the new data (for the
+means in both forms, and for the covariances in the Normal-Wishart form).
+
+Covariance forms.
+
+- ``"paper"`` (Eq. 2 as printed): the data term is only the outer product of the shift
+  $\bar x_i - \mu_i$; the *within-state scatter* of the new frames,
+  $S_i = \sum_t \gamma_{ti} (x_t - \bar x_i)(x_t - \bar x_i)^\top$, is absent. With
+  $w = 0.5$ this gives $\Sigma_i = \tfrac12 \Sigma_{p,i} + \tfrac14 \delta\delta^\top$,
+  $\delta = \bar x_i - \mu_{p,i}$: every iteration roughly halves the covariances. With
+  $w = 0$ it collapses to the floor, so it has no ML limit.
+- ``"normal_wishart"``: the mode of the Normal-Wishart posterior in the usual
+  (Reynolds/Gauvain-Lee) parameterisation, which adds $S_i$:
+  $\Sigma_i = w_i[\Sigma_{p,i} + (\mu_{p,i} - \mu_i)(\cdot)^\top]
+  + (1 - w_i)[S_i / n_i + (\bar x_i - \mu_i)(\cdot)^\top]$. With $w = 0$ it is the ML
+  covariance of the new data; with $w = 1$ the prior.
+
+The covariance floor of :func:`hmjax.em.covariance_floor` (``covariance_reg`` times the
+batch variance) is added to the data term, i.e. weighted by $1 - w_i$, so ``prior_weight=1``
+reproduces the prior exactly and ``prior_weight=0`` the EM M-step exactly. A state with no
+adaptation frames (count below ``min_state_count``) keeps its current speech Gaussian.
+
+``adapt_step(params, batch, features, prior, options) -> (params, log p)`` has the shape of
+:func:`hmjax.em.em_step` and compiles once per batch shape; :func:`adapt` runs iterations and
+returns the per-iteration parameters like :func:`hmjax.fit`. C3-1 of the paper is
+``update_covs=False`` with 4 iterations, C3-2 ``update_covs=True`` with 2.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm.auto import tqdm
+
+from hmjax.batching import Batch, check_dims, check_sequences, pack
+from hmjax.em import FitInfo, SuffStats, _sharded_e_step, covariance_floor, e_step
+from hmjax.emissions import Features, featurize
+from hmjax.params import JDBNParams, check_params
+
+__all__ = [
+    "COVARIANCE_FORMS",
+    "GaussianPrior",
+    "MAPOptions",
+    "adapt",
+    "adapt_batch",
+    "adapt_step",
+    "map_update",
+    "prior_weights",
+]
+
+COVARIANCE_FORMS = ("paper", "normal_wishart")
+
+
+class GaussianPrior(NamedTuple):
+    """The prior speech Gaussians (the natural-speech model's), ``(K, D)`` and ``(K, D, D)``."""
+
+    means: jax.Array
+    covs: jax.Array
+
+    @classmethod
+    def from_params(cls, params: JDBNParams) -> GaussianPrior:
+        return cls(jnp.asarray(params.speech_means), jnp.asarray(params.speech_covs))
+
+
+class MAPOptions(NamedTuple):
+    """Static options of a MAP step (hashable; a ``jit`` static argument).
+
+    Attributes:
+        prior_weight: $n_p / (n_p + n)$, the same for every state (paper: 0.5). Ignored
+            when ``relevance`` is set.
+        relevance: $\\tau$ of the relevance-factor form, $n_p = \\tau$ (state-dependent
+            weight $\\tau / (\\tau + n_i)$); ``None``: the fixed weight.
+        update_covs: adapt covariances too (C3-2) or only means (C3-1).
+        covariance_form: ``"paper"`` (Eq. 2) or ``"normal_wishart"``.
+        covariance_reg: floor scale, as in :func:`hmjax.em.m_step`.
+        min_state_count: states with fewer expected frames keep their current Gaussian.
+    """
+
+    prior_weight: float = 0.5
+    relevance: float | None = None
+    update_covs: bool = False
+    covariance_form: str = "paper"
+    covariance_reg: float = 1e-3
+    min_state_count: float = 1e-3
+
+    def check(self) -> MAPOptions:
+        if self.covariance_form not in COVARIANCE_FORMS:
+            raise ValueError(
+                f"unknown covariance_form {self.covariance_form!r}; choose one of "
+                f"{COVARIANCE_FORMS}"
+            )
+        if self.relevance is None and not 0.0 <= self.prior_weight <= 1.0:
+            raise ValueError(f"prior_weight must lie in [0, 1], got {self.prior_weight}")
+        if self.relevance is not None and self.relevance < 0:
+            raise ValueError(f"relevance must be >= 0, got {self.relevance}")
+        return self
+
+
+DEFAULT_OPTIONS = MAPOptions()
+
+
+def prior_weights(state_counts, options: MAPOptions):
+    r"""$w_i = n_p / (n_p + n_i)$ per state: fixed, or $\tau / (\tau + n_i)$."""
+    counts = jnp.asarray(state_counts)
+    if options.relevance is None:
+        return jnp.full_like(counts, options.prior_weight)
+    tau = jnp.asarray(options.relevance, counts.dtype)
+    return tau / jnp.maximum(tau + counts, jnp.finfo(counts.dtype).tiny)
+
+
+def map_update(
+    params: JDBNParams, stats: SuffStats, prior: GaussianPrior, options: MAPOptions
+) -> tuple[JDBNParams, jax.Array]:
+    """The closed-form MAP update of the speech Gaussians (Eqs. 1-2) from E-step statistics.
+
+    Args:
+        params: the current model (its head Gaussians and chain are kept).
+        stats: :func:`hmjax.em.e_step` statistics of the adaptation data under ``params``.
+        prior: the prior speech Gaussians (:meth:`GaussianPrior.from_params`).
+        options: :class:`MAPOptions`.
+
+    Returns:
+        The adapted parameters and the per-state prior weights ``(K,)`` used.
+    """
+    counts = stats.state_counts
+    ok = counts > options.min_state_count
+    safe = jnp.where(ok, counts, 1.0)
+    w = prior_weights(counts, options)
+    center = stats.speech.center
+    mean_c = stats.speech.sum / safe[:, None]  # x̄_i - c
+    xbar = center + mean_c
+    # Eq. 1: mu = (n_p mu_p + n x̄) / (n_p + n) = w mu_p + (1 - w) x̄
+    means = w[:, None] * prior.means + (1.0 - w[:, None]) * xbar
+    means = jnp.where(ok[:, None], means, params.speech_means)
+    covs = params.speech_covs
+    if options.update_covs:
+        total = jnp.sum(counts)
+        global_mean = stats.speech.sum.sum(0) / total
+        global_var = jnp.diagonal(stats.speech.sumsq.sum(0)) / total - global_mean**2
+        floor = jnp.diag(covariance_floor(global_var, options.covariance_reg))
+        d_prior = prior.means - means
+        d_data = xbar - means
+        outer = lambda d: d[:, :, None] * d[:, None, :]
+        data = outer(d_data) + floor
+        if options.covariance_form == "normal_wishart":
+            scatter = stats.speech.sumsq / safe[:, None, None] - outer(mean_c)  # S_i / n_i
+            data = data + scatter
+        # Eq. 2: [n_p (Sigma_p + d_p d_p^T) + n (data term)] / (n_p + n)
+        new = w[:, None, None] * (prior.covs + outer(d_prior)) + (1.0 - w[:, None, None]) * data
+        new = 0.5 * (new + jnp.swapaxes(new, -1, -2))
+        covs = jnp.where(ok[:, None, None], new, params.speech_covs)
+    return params._replace(speech_means=means, speech_covs=covs), w
+
+
+@partial(jax.jit, static_argnames=("options", "sharded"))
+def _adapt_step(params, batch, features, prior, options, sharded):
+    stats = (_sharded_e_step if sharded else e_step)(params, batch, features)
+    new, _ = map_update(params, stats, prior, options)
+    return new, stats.marginal_loglik
+
+
+def adapt_step(
+    params: JDBNParams,
+    batch: Batch,
+    features: Features | None,
+    prior: GaussianPrior,
+    options: MAPOptions = DEFAULT_OPTIONS,
+) -> tuple[JDBNParams, jax.Array]:
+    r"""One jitted MAP iteration: new parameters and $\log p$ of the batch under the old ones.
+
+    The same shape as :func:`hmjax.em.em_step`: compiles once per batch shape and option
+    set, and splits the lanes over host devices when the batch is sharded.
+    """
+    if batch.head is None:
+        raise ValueError("MAP adaptation needs the original head motion: the batch has none")
+    if features is None:
+        features = featurize(batch)
+    n = jax.local_device_count()
+    sharded = n > 1 and batch.mask.shape[1] % n == 0
+    return _adapt_step(params, batch, features, prior, options.check(), sharded)
+
+
+def adapt_batch(
+    params: JDBNParams,
+    batch: Batch,
+    num_iters: int,
+    options: MAPOptions = DEFAULT_OPTIONS,
+    *,
+    prior: GaussianPrior | None = None,
+    return_history: bool = False,
+    progress: bool = False,
+) -> tuple[JDBNParams, FitInfo]:
+    """``num_iters`` MAP iterations on a packed batch; the prior defaults to ``params``."""
+    if num_iters < 1:
+        raise ValueError(f"num_iters must be >= 1, got {num_iters}")
+    dtype = batch.speech.dtype
+    params = JDBNParams(*(jnp.asarray(p, dtype) for p in params))
+    prior = GaussianPrior.from_params(params) if prior is None else prior
+    prior = GaussianPrior(*(jnp.asarray(p, dtype) for p in prior))
+    features = featurize(batch)
+    logliks, history = [], []
+    for _ in tqdm(range(num_iters), desc="MAP", disable=not progress, leave=False):
+        params, loglik = adapt_step(params, batch, features, prior, options)
+        logliks.append(loglik)
+        if return_history:
+            history.append(params)
+    logliks = np.asarray(jax.device_get(logliks), np.float64)
+    if not np.all(np.isfinite(logliks)):
+        raise FloatingPointError(
+            "MAP adaptation produced a non-finite log-likelihood; raise covariance_reg"
+        )
+    stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *history) if return_history else None
+    return params, FitInfo(logliks, stacked, int(np.asarray(batch.mask).sum()))
+
+
+def adapt(
+    params: JDBNParams,
+    speech: Sequence,
+    head: Sequence,
+    num_iters: int,
+    options: MAPOptions | None = None,
+    **kwargs,
+) -> tuple[JDBNParams, FitInfo]:
+    """MAP-adapt a natural-speech jDBN to (synthetic speech, original head) sequences.
+
+    Args:
+        params: the prior model (trained on natural speech), also the starting point.
+        speech: per-utterance ``(T_i, Ds)`` synthetic speech features (normalised).
+        head: the original ``(T_i, Dh)`` head motion of each utterance.
+        num_iters: MAP iterations (paper: 4 for means only, 2 for means and covariances).
+        options: :class:`MAPOptions` (default: prior weight 0.5, means only, Eq. 2).
+        **kwargs: ``return_history``, ``progress`` (see :func:`adapt_batch`).
+
+    Returns:
+        The adapted parameters and a :class:`~hmjax.em.FitInfo` (``params_history[i]``:
+        after ``i + 1`` iterations).
+    """
+    speech, head = check_sequences(speech, head)
+    check_params(params, where="prior model")
+    check_dims(params, speech, head)
+    batch, _ = pack(speech, head, validate=False)
+    return adapt_batch(params, batch, num_iters, options or MAPOptions(), **kwargs)

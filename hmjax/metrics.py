@@ -1,0 +1,242 @@
+r"""Objective metrics of synthesized head motion (Sec. 5.1-5.2), pure numpy.
+
+- **CCA**: the first canonical correlation between two multivariate sequences,
+  $\rho_1 = \max_{a, b} \mathrm{corr}(Xa, Yb)$, the largest singular value of the
+  whitened cross-covariance, with a rank tolerance so constant columns do not make it 1.
+  *Turn level*: the mean over utterances of the per-utterance CCA; *global*: one CCA over
+  all utterances concatenated. ``CCA_s&h`` pairs the synthesized head with the speech that
+  drove it, ``CCA_h`` the synthesized with the original head, the reference CCA the
+  original head with the natural speech.
+- **Mismatched pairs** (chance baseline): the same metric with each utterance's first
+  signal paired with another, randomly chosen utterance's second signal, both cut to the
+  shorter length. Short, autocorrelated sequences give a high CCA by chance; a metric is
+  only informative by its margin over this baseline.
+- **KLD**: $\mathrm{KL}(p_{orig} \| q_{synth})$ between the distributions of head poses
+  (frames pooled over utterances): closed form between Gaussians fitted to each, and the
+  $k$-nearest-neighbour estimator of Wang, Kulkarni & Verdú (2009) without the Gaussian
+  assumption.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = [
+    "first_cca",
+    "gaussian_kl",
+    "global_cca",
+    "kld_gaussian",
+    "kld_knn",
+    "mismatched_pairs",
+    "segment_cca",
+    "turn_cca",
+]
+
+
+def _whitener(cov: np.ndarray, rtol: float, atol) -> np.ndarray:
+    """Batched $C^{-1/2}$ on the numerical range of each ``(n, D, D)`` covariance.
+
+    Eigenvalues count when above ``rtol`` times the largest and above ``atol`` (per
+    matrix: rounding left by centring a constant column is not variation).
+    """
+    eigval, eigvec = np.linalg.eigh(cov)
+    top = eigval[:, -1:]
+    keep = (eigval > rtol * top) & (eigval > np.reshape(atol, (-1, 1))) & (top > 0)
+    inv_sqrt = np.where(keep, 1.0 / np.sqrt(np.where(keep, eigval, 1.0)), 0.0)
+    return eigvec * inv_sqrt[:, None, :]
+
+
+def _cca_from_grams(
+    grams: np.ndarray, dx: int, lengths: np.ndarray, rtol: float, scale=None
+) -> np.ndarray:
+    r"""Largest singular value of $C_{xx}^{-1/2} C_{xy} C_{yy}^{-1/2}$ per centred Gram.
+
+    ``scale``: ``(Dx + Dy,)`` per-dimension variance of all the data; eigenvalues below
+    ``1e-12 * n * mean variance`` of a side are treated as zero.
+    """
+    if scale is None:
+        ax = ay = 0.0
+    else:
+        ax = 1e-12 * lengths * max(float(np.mean(scale[:dx])), 1e-300)
+        ay = 1e-12 * lengths * max(float(np.mean(scale[dx:])), 1e-300)
+    wx = _whitener(grams[:, :dx, :dx], rtol, ax)
+    wy = _whitener(grams[:, dx:, dx:], rtol, ay)
+    m = np.swapaxes(wx, 1, 2) @ grams[:, :dx, dx:] @ wy
+    rho = np.linalg.svd(m, compute_uv=False)[:, 0]
+    empty = (lengths < 2) | ~np.any(wx != 0, axis=(1, 2)) | ~np.any(wy != 0, axis=(1, 2))
+    return np.where(empty, np.nan, np.minimum(rho, 1.0))
+
+
+def _gram(z: np.ndarray) -> np.ndarray:
+    zc = z - z.mean(axis=0)
+    return zc.T @ zc
+
+
+def first_cca(x, y, *, rtol: float = 1e-10) -> float:
+    r"""First canonical correlation between ``(T, Dx)`` and ``(T, Dy)`` arrays.
+
+    $\rho_1$ is the largest singular value of $C_{xx}^{-1/2} C_{xy} C_{yy}^{-1/2}$ (sample
+    covariances of the centred data, float64), the inverse square roots taken on each
+    covariance's numerical range (eigenvalues above ``rtol`` times the largest), so
+    constant or collinear columns drop out instead of making $\rho_1 = 1$. NaN when either
+    side has no variation or there are fewer than 2 frames.
+
+    Raises:
+        ValueError: the two arrays have different numbers of frames.
+    """
+    x = np.asarray(x, np.float64).reshape(len(x), -1)
+    y = np.asarray(y, np.float64).reshape(len(y), -1)
+    if x.shape[0] != y.shape[0]:
+        raise ValueError(f"CCA needs equal lengths, got {x.shape[0]} and {y.shape[0]} frames")
+    if x.shape[0] < 2:
+        return float("nan")
+    gram = _gram(np.concatenate([x, y], axis=1))[None]
+    return float(_cca_from_grams(gram, x.shape[1], np.array([len(x)]), rtol)[0])
+
+
+def segment_cca(xs: Sequence, ys: Sequence, *, rtol: float = 1e-10) -> np.ndarray:
+    """First canonical correlation of each pair ``(xs[i], ys[i])``, whitening batched.
+
+    The same statistic as :func:`first_cca` per pair: one Gram matrix per pair from a
+    slice of the concatenated frames, centred with per-pair means
+    ($Z^\top Z - n \bar z \bar z^\top$, after subtracting the global mean for
+    conditioning), then one batched eigendecomposition and SVD for all pairs. NaN where
+    :func:`first_cca` is.
+    """
+    if len(xs) != len(ys):
+        raise ValueError(f"{len(xs)} and {len(ys)} sequences")
+    if not len(xs):
+        return np.zeros(0)
+    for i, (x, y) in enumerate(zip(xs, ys, strict=True)):
+        if len(x) != len(y):
+            raise ValueError(f"sequence {i}: CCA needs equal lengths, got {len(x)} and {len(y)}")
+    lengths = np.array([len(x) for x in xs], np.int64)
+    x = np.concatenate([np.asarray(a, np.float64).reshape(len(a), -1) for a in xs])
+    y = np.concatenate([np.asarray(b, np.float64).reshape(len(b), -1) for b in ys])
+    z = np.concatenate([x, y], axis=1)
+    z -= z.mean(axis=0)
+    scale = np.mean(z**2, axis=0)
+    ends = np.cumsum(lengths)
+    starts = ends - lengths
+    sums = np.add.reduceat(z, starts, axis=0)
+    grams = np.stack([z[a:b].T @ z[a:b] for a, b in zip(starts, ends, strict=True)])
+    means = sums / np.maximum(lengths, 1)[:, None]
+    grams -= lengths[:, None, None] * means[:, :, None] * means[:, None, :]
+    return _cca_from_grams(grams, x.shape[1], lengths, rtol, scale)
+
+
+def turn_cca(xs: Sequence, ys: Sequence) -> tuple[float, np.ndarray]:
+    """Turn-level CCA: ``(mean over utterances, per-utterance values)``; NaNs skipped."""
+    if len(xs) != len(ys):
+        raise ValueError(f"{len(xs)} and {len(ys)} sequences")
+    values = segment_cca(xs, ys)
+    finite = values[np.isfinite(values)]
+    return (float(finite.mean()) if finite.size else float("nan")), values
+
+
+def global_cca(xs: Sequence, ys: Sequence) -> float:
+    """Global CCA: one canonical correlation over all utterances concatenated."""
+    return first_cca(np.concatenate(list(xs)), np.concatenate(list(ys)))
+
+
+def mismatched_pairs(
+    xs: Sequence, ys: Sequence, rng: np.random.Generator
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Pair each ``xs[i]`` with ``ys[j]`` of a random other utterance ``j != i``.
+
+    Both are cut to the shorter of the two lengths, so the baseline sees sequences of the
+    same lengths as the matched metric (up to the cut). ``j`` is a random derangement.
+    """
+    n = len(xs)
+    if n != len(ys):
+        raise ValueError(f"{n} and {len(ys)} sequences")
+    if n < 2:
+        raise ValueError("mismatched pairs need at least 2 utterances")
+    perm = rng.permutation(n)
+    partner = np.empty(n, np.int64)
+    partner[perm] = np.roll(perm, 1)  # a cyclic shift of a random order: no fixed points
+    out_x, out_y = [], []
+    for i, j in enumerate(partner):
+        t = min(len(xs[i]), len(ys[j]))
+        out_x.append(np.asarray(xs[i])[:t])
+        out_y.append(np.asarray(ys[j])[:t])
+    return out_x, out_y
+
+
+def gaussian_kl(mean_p, cov_p, mean_q, cov_q) -> float:
+    r"""$\mathrm{KL}(\mathcal{N}_p \| \mathcal{N}_q)$ in nats, through Cholesky factors.
+
+    $\tfrac12[\mathrm{tr}(\Sigma_q^{-1}\Sigma_p) + (\mu_q - \mu_p)^\top \Sigma_q^{-1}
+    (\mu_q - \mu_p) - d + \log|\Sigma_q| - \log|\Sigma_p|]$.
+    """
+    mean_p, mean_q = np.asarray(mean_p, np.float64), np.asarray(mean_q, np.float64)
+    cov_p, cov_q = np.atleast_2d(cov_p).astype(np.float64), np.atleast_2d(cov_q).astype(float)
+    d = mean_p.shape[0]
+    lq = np.linalg.cholesky(cov_q)
+    lp = np.linalg.cholesky(cov_p)
+    a = np.linalg.solve(lq, lp)
+    diff = np.linalg.solve(lq, mean_q - mean_p)
+    logdet = 2.0 * (np.log(np.diag(lq)).sum() - np.log(np.diag(lp)).sum())
+    return float(0.5 * (np.sum(a**2) + diff @ diff - d + logdet))
+
+
+def _pool(seqs) -> np.ndarray:
+    return np.concatenate([np.asarray(s, np.float64).reshape(len(s), -1) for s in seqs])
+
+
+def kld_gaussian(original: Sequence, synthesized: Sequence, *, ridge: float = 1e-6) -> float:
+    r"""$\mathrm{KL}(p_{orig} \| q_{synth})$ of Gaussians fitted to the pooled frames.
+
+    ``ridge`` times the mean variance of each side is added to its covariance, so that a
+    synthesized motion with (near) zero variance along a direction gives a large finite
+    value instead of an error.
+    """
+    p, q = _pool(original), _pool(synthesized)
+
+    def fit(x):
+        cov = np.atleast_2d(np.cov(x, rowvar=False))
+        scale = max(float(np.trace(cov)) / cov.shape[0], 1e-12)
+        return x.mean(0), cov + ridge * scale * np.eye(cov.shape[0])
+
+    return gaussian_kl(*fit(p), *fit(q))
+
+
+def kld_knn(
+    original: Sequence,
+    synthesized: Sequence,
+    *,
+    k: int = 5,
+    max_points: int | None = 20000,
+    rng: np.random.Generator | None = None,
+) -> float:
+    r"""$k$-NN estimate of $\mathrm{KL}(p_{orig} \| q_{synth})$ (Wang, Kulkarni & Verdú 2009).
+
+    $\hat D = \frac{d}{n}\sum_i \log\frac{\nu_k(i)}{\rho_k(i)} + \log\frac{m}{n - 1}$, where
+    $\rho_k(i)$ is the distance from original frame $i$ to its $k$-th neighbour among the
+    other $n - 1$ original frames and $\nu_k(i)$ to its $k$-th neighbour among the $m$
+    synthesized frames. Consecutive frames are nearly identical, so the pooled frames are
+    subsampled at random to ``max_points`` per side (``rng``; default seed 0); duplicated
+    points are separated by a tiny jitter relative to the data scale.
+    """
+    p, q = _pool(original), _pool(synthesized)
+    rng = np.random.default_rng(0) if rng is None else rng
+    if max_points is not None:
+        if len(p) > max_points:
+            p = p[rng.choice(len(p), max_points, replace=False)]
+        if len(q) > max_points:
+            q = q[rng.choice(len(q), max_points, replace=False)]
+    n, m, d = len(p), len(q), p.shape[1]
+    if n <= k or m < k:
+        raise ValueError(f"kNN KL needs more than k={k} frames per side, got {n} and {m}")
+    scale = max(float(np.std(np.concatenate([p, q]))), 1e-12)
+    jitter = 1e-9 * scale
+    p = p + rng.normal(scale=jitter, size=p.shape)
+    q = q + rng.normal(scale=jitter, size=q.shape)
+    rho = cKDTree(p).query(p, k=k + 1)[0][:, k]
+    nu = cKDTree(q).query(p, k=k)[0]
+    nu = nu[:, k - 1] if nu.ndim == 2 else nu
+    # Same k on both sides: the digamma terms of the general estimator cancel.
+    return float(d * np.mean(np.log(nu / rho)) + np.log(m / (n - 1)))
