@@ -96,10 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     if path is None:
         args = parser.parse_args(argv)  # prints help or a usage error for unknown commands
         if getattr(args, "_path", None) == ("demo",):
-            print(
-                "hmjax demo: not yet: the experiments (Table 1 on the simulated corpus) land later."
-            )
-            return 0
+            return _demo(args, devices)
         parser.print_help()
         return 2
     if devices:
