@@ -97,9 +97,11 @@ def test_espeak_voices_differ_in_pitch_and_options_apply():
     assert median_f0(female, sr) > 1.4 * median_f0(male, sr)
     slow, _, slow_words = synthesize(SENTENCES[0], "en-us", rate=120)
     assert slow.size > 1.3 * male.size
-    # Options do not leak into the next call.
+    # Options do not leak into the next call: a leaked rate would make it as long as `slow`.
+    # (espeak-ng's length drifts by up to ~10 % with what the process said before, so the
+    # bound is half the distance to the slow version, not an exact match.)
     again, _, _ = synthesize(SENTENCES[0], "en-us")
-    assert abs(again.size - male.size) < 0.01 * male.size
+    assert abs(again.size - male.size) < 0.5 * (slow.size - male.size)
 
 
 def test_espeak_numbers_and_contractions_keep_written_tokens():
