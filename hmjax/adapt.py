@@ -58,11 +58,9 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
-from tqdm.auto import tqdm
 
 from hmjax.batching import Batch, check_dims, check_sequences, pack
-from hmjax.em import FitInfo, SuffStats, _sharded_e_step, covariance_floor, e_step
+from hmjax.em import FitInfo, SuffStats, _sharded_e_step, covariance_floor, e_step, iterate
 from hmjax.emissions import Features, featurize
 from hmjax.params import JDBNParams, check_params
 
@@ -227,19 +225,15 @@ def adapt_batch(
     prior = GaussianPrior.from_params(params) if prior is None else prior
     prior = GaussianPrior(*(jnp.asarray(p, dtype) for p in prior))
     features = featurize(batch)
-    logliks, history = [], []
-    for _ in tqdm(range(num_iters), desc="MAP", disable=not progress, leave=False):
-        params, loglik = adapt_step(params, batch, features, prior, options)
-        logliks.append(loglik)
-        if return_history:
-            history.append(params)
-    logliks = np.asarray(jax.device_get(logliks), np.float64)
-    if not np.all(np.isfinite(logliks)):
-        raise FloatingPointError(
-            "MAP adaptation produced a non-finite log-likelihood; raise covariance_reg"
-        )
-    stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *history) if return_history else None
-    return params, FitInfo(logliks, stacked, int(np.asarray(batch.mask).sum()))
+    return iterate(
+        lambda p: adapt_step(p, batch, features, prior, options),
+        params,
+        batch,
+        num_iters,
+        name="MAP adaptation",
+        return_history=return_history,
+        progress=progress,
+    )
 
 
 def adapt(

@@ -256,9 +256,25 @@ def fit_batch(
     reg = jnp.asarray(covariance_reg, dtype)
     min_count = jnp.asarray(min_state_count, dtype)
     features = featurize(batch)
+    return iterate(
+        lambda p: em_step(p, batch, features, reg, min_count),
+        params,
+        batch,
+        num_iters,
+        name="EM",
+        return_history=return_history,
+        progress=progress,
+    )
+
+
+def iterate(step, params, batch: Batch, num_iters: int, *, name, return_history, progress):
+    """Run ``params, loglik = step(params)`` ``num_iters`` times and collect a :class:`FitInfo`.
+
+    Shared by EM (:func:`fit_batch`) and MAP adaptation (:func:`hmjax.adapt.adapt_batch`).
+    """
     log_likelihoods, history = [], []
-    for _ in tqdm(range(num_iters), desc="EM", disable=not progress, leave=False):
-        params, loglik = em_step(params, batch, features, reg, min_count)
+    for _ in tqdm(range(num_iters), desc=name, disable=not progress, leave=False):
+        params, loglik = step(params)
         log_likelihoods.append(loglik)
         if return_history:
             history.append(params)
@@ -266,12 +282,11 @@ def fit_batch(
     bad = np.flatnonzero(~np.isfinite(log_likelihoods))
     if bad.size:
         raise FloatingPointError(
-            f"EM produced a non-finite log-likelihood at iteration {bad[0]}; the data may "
+            f"{name} produced a non-finite log-likelihood at iteration {bad[0]}; the data may "
             "hold near-constant dimensions: raise covariance_reg or use float64"
         )
     stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *history) if return_history else None
-    num_frames = int(np.asarray(batch.mask).sum())
-    return params, FitInfo(log_likelihoods, stacked, num_frames)
+    return params, FitInfo(log_likelihoods, stacked, int(np.asarray(batch.mask).sum()))
 
 
 def fit(

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import importlib.util
-import os
-
 import numpy as np
 import pytest
 import soundfile as sf
+from tts_wheels import require_tts_wheels
 
 from hmjax.corpus import load_folder
 from hmjax.parallel.builder import build_parallel_corpus
@@ -15,13 +13,7 @@ from hmjax.parallel.silence import zero_runs
 from hmjax.tts import synthesize
 
 # The default engine and the aligner are PyPI wheels (the ``tts`` extra); CI must have them.
-for _module in ("espeakng_loader", "pocketsphinx"):
-    if importlib.util.find_spec(_module) is None:
-        if os.environ.get("CI"):
-            raise ImportError(f"CI must install {_module} (pip install -e '.[tts,dev]')")
-        pytest.skip(
-            f"{_module} is not installed (pip install 'hmjax[tts]')", allow_module_level=True
-        )
+require_tts_wheels()
 
 
 SR = 16000

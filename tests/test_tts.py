@@ -6,26 +6,20 @@ engine is a failure, since `.ci/system-packages` installs them.
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import socket
 
 import numpy as np
 import parselmouth
 import pytest
+from tts_wheels import require_tts_wheels
 
 from hmjax.parallel.forced import force_align
 from hmjax.parallel.psola import AlignmentError
 from hmjax.tts import TTSError, festival, marytts, synthesize, synthesize_many
 
 # The default engine and the aligner are PyPI wheels (the ``tts`` extra); CI must have them.
-for _module in ("espeakng_loader", "pocketsphinx"):
-    if importlib.util.find_spec(_module) is None:
-        if os.environ.get("CI"):
-            raise ImportError(f"CI must install {_module} (pip install -e '.[tts,dev]')")
-        pytest.skip(
-            f"{_module} is not installed (pip install 'hmjax[tts]')", allow_module_level=True
-        )
+require_tts_wheels()
 
 
 SENTENCES = [
