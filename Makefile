@@ -5,7 +5,8 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.hmjax-installed
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test test-fast bench bench-quick bench-features bench-protocol lint clean
+.PHONY: setup demo test test-fast bench bench-quick bench-features bench-protocol lint clean \
+	notebooks notebooks-small notebooks-strip
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -19,7 +20,7 @@ demo: $(STAMP)
 	$(VENV)/bin/hmjax demo
 
 CORE_TESTS := tests/test_inference.py tests/test_em.py tests/test_vq.py tests/test_batching.py \
-	tests/test_synthesis.py tests/test_io.py
+	tests/test_synthesis.py tests/test_io.py tests/test_adapt.py tests/test_unconstrained.py
 
 test: $(STAMP)
 	$(PY) -m pytest -n 2 $(PYTEST_ARGS)
@@ -39,6 +40,16 @@ bench-features: $(STAMP)
 
 bench-protocol: $(STAMP)
 	$(PY) benchmarks/protocol_speed.py
+
+# Notebooks are committed without outputs; executed copies go to outputs/notebooks/.
+notebooks: $(STAMP)
+	$(PY) tools/notebooks.py run
+
+notebooks-small: $(STAMP)
+	$(PY) tools/notebooks.py run --small
+
+notebooks-strip: $(STAMP)
+	$(PY) tools/notebooks.py strip
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check hmjax experiments tests benchmarks

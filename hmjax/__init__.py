@@ -34,7 +34,17 @@ _EXPORTS = {
     "JDBNParams": "hmjax.params",
     "check_params": "hmjax.params",
     "make_params": "hmjax.params",
+    "speak": "hmjax.speaking",
     "synthesize": "hmjax.synthesis",
+    "CovarianceFloor": "hmjax.unconstrained",
+    "GradientFitInfo": "hmjax.unconstrained",
+    "UnconstrainedParams": "hmjax.unconstrained",
+    "conditional_loglik": "hmjax.unconstrained",
+    "fit_gradient": "hmjax.unconstrained",
+    "from_unconstrained": "hmjax.unconstrained",
+    "gradient_step": "hmjax.unconstrained",
+    "marginal_loglik": "hmjax.unconstrained",
+    "to_unconstrained": "hmjax.unconstrained",
     "init_lbg": "hmjax.vq",
     "lbg": "hmjax.vq",
 }
@@ -63,5 +73,17 @@ if TYPE_CHECKING:  # for type checkers and IDEs
     from hmjax.em import FitInfo, SuffStats, e_step, em_step, fit, fit_batch, m_step
     from hmjax.io import load, save
     from hmjax.params import JDBNParams, check_params, make_params
+    from hmjax.speaking import speak
     from hmjax.synthesis import synthesize
+    from hmjax.unconstrained import (
+        CovarianceFloor,
+        GradientFitInfo,
+        UnconstrainedParams,
+        conditional_loglik,
+        fit_gradient,
+        from_unconstrained,
+        gradient_step,
+        marginal_loglik,
+        to_unconstrained,
+    )
     from hmjax.vq import init_lbg, lbg

@@ -59,7 +59,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from hmjax.batching import Batch, check_dims, check_sequences, pack
+from hmjax.batching import Batch, check_dims, check_sequences, pack, replicate
 from hmjax.em import FitInfo, SuffStats, _sharded_e_step, covariance_floor, e_step, iterate
 from hmjax.emissions import Features, featurize
 from hmjax.params import JDBNParams, check_params
@@ -160,7 +160,7 @@ def map_update(
     means = w[:, None] * prior.means + (1.0 - w[:, None]) * xbar
     means = jnp.where(ok[:, None], means, params.speech_means)
     covs = params.speech_covs
-    if options.update_covs:
+    if options.update_covs is not False:  # True, or a traced flag (see adapt_step)
         total = jnp.sum(counts)
         global_mean = stats.speech.sum.sum(0) / total
         global_var = jnp.diagonal(stats.speech.sumsq.sum(0)) / total - global_mean**2
@@ -175,14 +175,15 @@ def map_update(
         # Eq. 2: [n_p (Sigma_p + d_p d_p^T) + n (data term)] / (n_p + n)
         new = w[:, None, None] * (prior.covs + outer(d_prior)) + (1.0 - w[:, None, None]) * data
         new = 0.5 * (new + jnp.swapaxes(new, -1, -2))
-        covs = jnp.where(ok[:, None, None], new, params.speech_covs)
+        update = jnp.logical_and(options.update_covs, ok)
+        covs = jnp.where(update[:, None, None], new, params.speech_covs)
     return params._replace(speech_means=means, speech_covs=covs), w
 
 
 @partial(jax.jit, static_argnames=("options", "sharded"))
-def _adapt_step(params, batch, features, prior, options, sharded):
+def _adapt_step(params, batch, features, prior, options, update_covs, sharded):
     stats = (_sharded_e_step if sharded else e_step)(params, batch, features)
-    new, _ = map_update(params, stats, prior, options)
+    new, _ = map_update(params, stats, prior, options._replace(update_covs=update_covs))
     return new, stats.marginal_loglik
 
 
@@ -196,7 +197,8 @@ def adapt_step(
     r"""One jitted MAP iteration: new parameters and $\log p$ of the batch under the old ones.
 
     The same shape as :func:`hmjax.em.em_step`: compiles once per batch shape and option
-    set, and splits the lanes over host devices when the batch is sharded.
+    set (``update_covs`` is traced: C3-1 and C3-2 share one compilation), and splits the
+    lanes over host devices when the batch is sharded.
     """
     if batch.head is None:
         raise ValueError("MAP adaptation needs the original head motion: the batch has none")
@@ -204,7 +206,9 @@ def adapt_step(
         features = featurize(batch)
     n = jax.local_device_count()
     sharded = n > 1 and batch.mask.shape[1] % n == 0
-    return _adapt_step(params, batch, features, prior, options.check(), sharded)
+    flag = jnp.asarray(bool(options.update_covs))
+    static = options.check()._replace(update_covs=True)
+    return _adapt_step(params, batch, features, prior, static, flag, sharded)
 
 
 def adapt_batch(
@@ -216,15 +220,19 @@ def adapt_batch(
     prior: GaussianPrior | None = None,
     return_history: bool = False,
     progress: bool = False,
+    features: Features | None = None,
 ) -> tuple[JDBNParams, FitInfo]:
-    """``num_iters`` MAP iterations on a packed batch; the prior defaults to ``params``."""
+    """``num_iters`` MAP iterations on a packed batch; the prior defaults to ``params``.
+
+    ``features``: ``featurize(batch)``, when the caller keeps it for several runs.
+    """
     if num_iters < 1:
         raise ValueError(f"num_iters must be >= 1, got {num_iters}")
     dtype = batch.speech.dtype
-    params = JDBNParams(*(jnp.asarray(p, dtype) for p in params))
+    params = replicate(JDBNParams(*(jnp.asarray(p, dtype) for p in params)))
     prior = GaussianPrior.from_params(params) if prior is None else prior
-    prior = GaussianPrior(*(jnp.asarray(p, dtype) for p in prior))
-    features = featurize(batch)
+    prior = replicate(GaussianPrior(*(jnp.asarray(p, dtype) for p in prior)))
+    features = featurize(batch) if features is None else features
     return iterate(
         lambda p: adapt_step(p, batch, features, prior, options),
         params,

@@ -106,22 +106,42 @@ def check_dims(params, speech, head=None) -> None:
         raise ValueError(f"head has {head[0].shape[1]} dimensions, the model {params.head_dim}")
 
 
+def bucket(n: int, bits: int) -> int:
+    """The smallest ``m * 2**e >= n`` with ``m < 2**bits``: sizes with ``bits`` significant
+    bits, at most ``2**(1 - bits)`` above ``n`` (4 bits: 6.25 %)."""
+    n = max(int(n), 1)
+    shift = max(n.bit_length() - bits, 0)
+    return -(-n >> shift) << shift
+
+
 def plan_lanes(
-    lengths: Sequence[int], lane_length: int | None = None, *, round_to: int = 32, lane_multiple=8
+    lengths: Sequence[int],
+    lane_length: int | None = None,
+    *,
+    length_bits: int = 3,
+    lanes_bits: int = 4,
+    lane_multiple: int = 8,
 ) -> Layout:
     """Assign sequences to lanes by best-fit decreasing bin packing.
 
+    Shapes are rounded to a few significant bits (:func:`bucket`), so data sets of similar
+    size (the training parts of different CV folds, validation and test parts) share one
+    array shape and one compilation of every jitted step; the rounding costs a few percent
+    of padding.
+
     Args:
         lengths: frames per sequence.
-        lane_length: frames per lane; default the longest sequence rounded up to ``round_to``.
-        round_to: granularity of the default lane length (fewer distinct shapes to compile).
-        lane_multiple: the number of lanes is rounded up to a multiple of this (shards evenly
-            over host devices).
+        lane_length: frames per lane; default the longest sequence rounded up to
+            ``length_bits`` significant bits (at least 32).
+        length_bits, lanes_bits: significant bits of the default lane length and of the
+            number of lanes (in units of ``lane_multiple``).
+        lane_multiple: the number of lanes is a multiple of this (shards evenly over host
+            devices).
     """
     lengths = np.asarray(lengths, dtype=np.int64)
     longest = int(lengths.max())
     if lane_length is None:
-        lane_length = int(math.ceil(longest / round_to) * round_to)
+        lane_length = bucket(max(longest, 32), length_bits)
     if longest > lane_length:
         raise ValueError(f"a sequence of {longest} frames does not fit lanes of {lane_length}")
     lane = np.empty(len(lengths), np.int64)
@@ -140,7 +160,7 @@ def plan_lanes(
         fill[lane_id] += t
         if lane_length - fill[lane_id] > 0:
             bisect.insort(room, (lane_length - fill[lane_id], lane_id))
-    num_lanes = int(math.ceil(len(fill) / lane_multiple) * lane_multiple)
+    num_lanes = bucket(math.ceil(len(fill) / lane_multiple), lanes_bits) * lane_multiple
     return Layout(lane, offset, lengths, num_lanes, lane_length)
 
 
@@ -187,12 +207,24 @@ def pack(
     return Batch(*_to_device(arrays)), layout
 
 
+def _sharding(*spec):
+    mesh = jax.sharding.Mesh(np.array(jax.local_devices()), ("lanes",))
+    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec(*spec))
+
+
 def _to_device(arrays):
     if jax.local_device_count() == 1:
         return [None if a is None else jnp.asarray(a) for a in arrays]
-    mesh = jax.sharding.Mesh(np.array(jax.local_devices()), ("lanes",))
-    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec(None, "lanes"))
+    sharding = _sharding(None, "lanes")
     return [None if a is None else jax.device_put(a, sharding) for a in arrays]
+
+
+def replicate(tree):
+    """``tree``'s arrays on every host device (no-op on one device): the sharding a jitted
+    step's outputs have, so that its first call and later calls compile once."""
+    if jax.local_device_count() == 1:
+        return tree
+    return jax.device_put(tree, _sharding())
 
 
 def unpack(values, layout: Layout) -> list[np.ndarray]:

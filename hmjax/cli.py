@@ -20,6 +20,10 @@ COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
         "build the time-aligned TTS parallel corpus",
     ),
     (("corpus", "demo"), "hmjax.corpus.demo", "write the SIMULATED IEMOCAP-shaped demo corpus"),
+    (("speak",), "hmjax.speaking", "speak text with a TTS voice: wav, head motion (npz, BVH), mp4"),
+    (("study", "build"), "hmjax.study.build", "make the perceptual study's videos and page"),
+    (("study", "serve"), "hmjax.study.serve", "serve the rating page on 127.0.0.1"),
+    (("study", "analyze"), "hmjax.study.analyze", "analyse the ratings (CI, Kruskal-Wallis, Dunn)"),
 ]
 
 

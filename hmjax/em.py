@@ -22,7 +22,7 @@ import numpy as np
 from jax.sharding import PartitionSpec as P
 from tqdm.auto import tqdm
 
-from hmjax.batching import Batch, check_dims, check_sequences, pack
+from hmjax.batching import Batch, check_dims, check_sequences, pack, replicate
 from hmjax.emissions import (
     FEATURE_OFFSET,
     Features,
@@ -66,8 +66,8 @@ class FitInfo(NamedTuple):
         log_likelihoods: ``(num_iters,)``; entry ``i`` is $\log p$ of the data under the
             parameters *entering* iteration ``i`` (entry 0: the initial parameters).
         params_history: with ``return_history=True``, the parameters after each iteration,
-            stacked on a leading ``(num_iters,)`` axis (``history[i]`` = after ``i + 1``
-            iterations); else ``None``.
+            host numpy arrays stacked on a leading ``(num_iters,)`` axis (``history[i]`` =
+            after ``i + 1`` iterations); else ``None``.
         num_frames: frames used.
     """
 
@@ -247,15 +247,19 @@ def fit_batch(
     min_state_count: float = 1e-3,
     return_history: bool = False,
     progress: bool = False,
+    features: Features | None = None,
 ) -> tuple[JDBNParams, FitInfo]:
-    """Run ``num_iters`` EM iterations on a packed batch (compiles once per shape)."""
+    """Run ``num_iters`` EM iterations on a packed batch (compiles once per shape).
+
+    ``features``: ``featurize(batch)``, when the caller keeps it for several fits.
+    """
     if batch.head is None:
         raise ValueError("training needs head motion: the batch has no head sequences")
     dtype = batch.speech.dtype
-    params = JDBNParams(*(jnp.asarray(p, dtype) for p in params))
+    params = replicate(JDBNParams(*(jnp.asarray(p, dtype) for p in params)))
     reg = jnp.asarray(covariance_reg, dtype)
     min_count = jnp.asarray(min_state_count, dtype)
-    features = featurize(batch)
+    features = featurize(batch) if features is None else features
     return iterate(
         lambda p: em_step(p, batch, features, reg, min_count),
         params,
@@ -285,7 +289,8 @@ def iterate(step, params, batch: Batch, num_iters: int, *, name, return_history,
             f"{name} produced a non-finite log-likelihood at iteration {bad[0]}; the data may "
             "hold near-constant dimensions: raise covariance_reg or use float64"
         )
-    stacked = jax.tree.map(lambda *xs: jnp.stack(xs), *history) if return_history else None
+    # Stacked on the host: no compilation per parameter shape for a few small arrays.
+    stacked = jax.tree.map(lambda *xs: np.stack(xs), *jax.device_get(history)) if history else None
     return params, FitInfo(log_likelihoods, stacked, int(np.asarray(batch.mask).sum()))
 
 

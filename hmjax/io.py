@@ -10,13 +10,12 @@ Files are read with ``allow_pickle=False``.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from hmjax.files import atomic_file
 from hmjax.params import JDBNParams, check_params, make_params, param_shapes
 
 FORMAT = "hmjax-jdbn"
@@ -46,15 +45,8 @@ def save(path, params: JDBNParams, metadata: dict | None = None) -> Path:
         text = json.dumps(header, allow_nan=False)
     except (TypeError, ValueError) as err:
         raise ValueError(f"{path}: metadata is not JSON-serialisable: {err}") from err
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, header=np.array(text), **arrays)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with atomic_file(path) as f:
+        np.savez(f, header=np.array(text), **arrays)
     return path
 
 

@@ -20,17 +20,26 @@ r"""Objective metrics of synthesized head motion (Sec. 5.1-5.2), pure numpy.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 __all__ = [
+    "Reference",
+    "cca_against",
     "first_cca",
+    "KnnReference",
+    "Pooled",
     "gaussian_kl",
     "global_cca",
     "kld_gaussian",
     "kld_knn",
+    "knn_reference",
     "mismatched_pairs",
+    "pool",
+    "reference",
+    "ridged",
     "segment_cca",
     "turn_cca",
 ]
@@ -97,6 +106,116 @@ def first_cca(x, y, *, rtol: float = 1e-10) -> float:
     return float(_cca_from_grams(gram, x.shape[1], np.array([len(x)]), rtol)[0])
 
 
+class Reference(NamedTuple):
+    """Fixed ``(T_i, D)`` sequences that many candidates are scored against, with the
+    statistics :func:`cca_against` needs computed once (see :func:`reference`).
+
+    Attributes:
+        centred: ``(N, D)`` concatenated frames minus their global mean (float64).
+        lengths, starts: frames and first row of each sequence in ``centred``.
+        sums: ``(U, D)`` per-sequence sums of ``centred``.
+        grams: ``(U, D, D)`` per-sequence Gram matrices centred on the sequence's mean.
+        total: ``(D, D)`` Gram matrix of ``centred`` (all frames, global mean).
+        mean, cov: global mean and covariance (``N - 1``) of the frames.
+    """
+
+    centred: np.ndarray
+    lengths: np.ndarray
+    starts: np.ndarray
+    sums: np.ndarray
+    grams: np.ndarray
+    total: np.ndarray
+    mean: np.ndarray
+    cov: np.ndarray
+
+
+def _segment_grams(a: np.ndarray, b: np.ndarray, starts, lengths) -> np.ndarray:
+    """``(U, Da, Db)`` uncentred ``a_u^T b_u`` of each segment (small matmuls)."""
+    return np.stack([a[o : o + n].T @ b[o : o + n] for o, n in zip(starts, lengths, strict=True)])
+
+
+def reference(ys: Sequence) -> Reference:
+    """The :class:`Reference` of a list of ``(T_i, D)`` sequences."""
+    if not len(ys):
+        raise ValueError("a reference needs at least one sequence")
+    lengths = np.array([len(y) for y in ys], np.int64)
+    pooled = pool(ys)
+    yc = pooled.centred
+    starts = np.cumsum(lengths) - lengths
+    sums = np.add.reduceat(yc, starts, axis=0)
+    grams = _segment_grams(yc, yc, starts, lengths) - _outer(sums, sums, lengths)
+    return Reference(yc, lengths, starts, sums, grams, pooled.total, pooled.mean, pooled.cov)
+
+
+def _outer(sa: np.ndarray, sb: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """``n_u m^a_u (m^b_u)^T`` from per-segment sums (the centring term of a Gram)."""
+    return sa[:, :, None] * sb[:, None, :] / np.maximum(lengths, 1)[:, None, None]
+
+
+class Pooled(NamedTuple):
+    """Sequences concatenated (float64) and centred on their global mean, with their Gram
+    matrix: computed once when one candidate is scored against several references."""
+
+    centred: np.ndarray
+    mean: np.ndarray
+    total: np.ndarray
+
+    @property
+    def cov(self) -> np.ndarray:
+        return self.total / max(len(self.centred) - 1, 1)
+
+
+def pool(xs: Sequence) -> Pooled:
+    """The :class:`Pooled` frames of a list of ``(T_i, D)`` sequences."""
+    x = _pool(xs)
+    mean = x.mean(axis=0)
+    xc = x - mean
+    return Pooled(xc, mean, xc.T @ xc)
+
+
+def cca_against(
+    xs: Sequence | Pooled, ref: Reference, *, rtol: float = 1e-10
+) -> tuple[np.ndarray, float]:
+    """Per-sequence and global first canonical correlation of ``xs`` with ``ref``'s sequences.
+
+    The same statistics as :func:`segment_cca` and :func:`global_cca` of ``(xs, ys)``, with
+    ``ys``'s part of every Gram matrix taken from ``ref``: scoring many candidates against
+    one test set costs one pass over each candidate's frames. ``xs`` may be pooled already
+    (:func:`pool`), and must then follow ``ref``'s sequence lengths.
+
+    Returns:
+        ``(values (U,), global value)``; NaN where :func:`first_cca` is.
+    """
+    if not isinstance(xs, Pooled):
+        if len(xs) != len(ref.lengths):
+            raise ValueError(f"{len(xs)} and {len(ref.lengths)} sequences")
+        for i, (x, n) in enumerate(zip(xs, ref.lengths, strict=True)):
+            if len(x) != n:
+                raise ValueError(f"sequence {i}: CCA needs equal lengths, got {len(x)} and {n}")
+        xs = pool(xs)
+    xc = xs.centred
+    if len(xc) != len(ref.centred):
+        raise ValueError(f"{len(xc)} and {len(ref.centred)} frames")
+    dx = xc.shape[1]
+    starts, lengths = ref.starts, ref.lengths
+    sx = np.add.reduceat(xc, starts, axis=0)
+    xx = _segment_grams(xc, xc, starts, lengths) - _outer(sx, sx, lengths)
+    xy = _segment_grams(xc, ref.centred, starts, lengths) - _outer(sx, ref.sums, lengths)
+    grams = np.concatenate(
+        [
+            np.concatenate([xx, xy], axis=2),
+            np.concatenate([np.swapaxes(xy, 1, 2), ref.grams], axis=2),
+        ],
+        axis=1,
+    )
+    scale = np.concatenate([np.diag(xs.total), np.diag(ref.total)]) / len(xc)
+    values = _cca_from_grams(grams, dx, lengths, rtol, scale)
+    cross = xc.T @ ref.centred
+    total = np.block([[xs.total, cross], [cross.T, ref.total]])[None]
+    glob = _cca_from_grams(total, dx, np.array([len(xc)]), rtol)[0] if len(xc) >= 2 else np.nan
+    return values, float(glob)
+
+
 def segment_cca(xs: Sequence, ys: Sequence, *, rtol: float = 1e-10) -> np.ndarray:
     """First canonical correlation of each pair ``(xs[i], ys[i])``, whitening batched.
 
@@ -110,22 +229,7 @@ def segment_cca(xs: Sequence, ys: Sequence, *, rtol: float = 1e-10) -> np.ndarra
         raise ValueError(f"{len(xs)} and {len(ys)} sequences")
     if not len(xs):
         return np.zeros(0)
-    for i, (x, y) in enumerate(zip(xs, ys, strict=True)):
-        if len(x) != len(y):
-            raise ValueError(f"sequence {i}: CCA needs equal lengths, got {len(x)} and {len(y)}")
-    lengths = np.array([len(x) for x in xs], np.int64)
-    x = np.concatenate([np.asarray(a, np.float64).reshape(len(a), -1) for a in xs])
-    y = np.concatenate([np.asarray(b, np.float64).reshape(len(b), -1) for b in ys])
-    z = np.concatenate([x, y], axis=1)
-    z -= z.mean(axis=0)
-    scale = np.mean(z**2, axis=0)
-    ends = np.cumsum(lengths)
-    starts = ends - lengths
-    sums = np.add.reduceat(z, starts, axis=0)
-    grams = np.stack([z[a:b].T @ z[a:b] for a, b in zip(starts, ends, strict=True)])
-    means = sums / np.maximum(lengths, 1)[:, None]
-    grams -= lengths[:, None, None] * means[:, :, None] * means[:, None, :]
-    return _cca_from_grams(grams, x.shape[1], lengths, rtol, scale)
+    return cca_against(xs, reference(ys), rtol=rtol)[0]
 
 
 def turn_cca(xs: Sequence, ys: Sequence) -> tuple[float, np.ndarray]:
@@ -195,13 +299,50 @@ def kld_gaussian(original: Sequence, synthesized: Sequence, *, ridge: float = 1e
     value instead of an error.
     """
     p, q = _pool(original), _pool(synthesized)
-
-    def fit(x):
-        cov = np.atleast_2d(np.cov(x, rowvar=False))
-        scale = max(float(np.trace(cov)) / cov.shape[0], 1e-12)
-        return x.mean(0), cov + ridge * scale * np.eye(cov.shape[0])
-
+    fit = lambda x: ridged(x.mean(0), np.cov(x, rowvar=False), ridge)
     return gaussian_kl(*fit(p), *fit(q))
+
+
+def ridged(mean, cov, ridge: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """``(mean, cov + ridge * mean variance * I)``: the Gaussian :func:`kld_gaussian` fits."""
+    cov = np.atleast_2d(cov)
+    scale = max(float(np.trace(cov)) / cov.shape[0], 1e-12)
+    return np.asarray(mean), cov + ridge * scale * np.eye(cov.shape[0])
+
+
+class KnnReference(NamedTuple):
+    """Original frames of :func:`kld_knn`, subsampled and jittered once, with each frame's
+    distance ``rho`` to its ``k``-th neighbour among the others (see :func:`knn_reference`)."""
+
+    points: np.ndarray
+    rho: np.ndarray
+    k: int
+    max_points: int | None
+    jitter: float
+
+
+def _subsample(x: np.ndarray, max_points, rng) -> np.ndarray:
+    if max_points is not None and len(x) > max_points:
+        return x[rng.choice(len(x), max_points, replace=False)]
+    return x
+
+
+def knn_reference(
+    original: Sequence,
+    *,
+    k: int = 5,
+    max_points: int | None = 20000,
+    rng: np.random.Generator | None = None,
+) -> KnnReference:
+    """The original-side half of :func:`kld_knn`, to score many synthesized motions."""
+    rng = np.random.default_rng(0) if rng is None else rng
+    p = _subsample(_pool(original), max_points, rng)
+    if len(p) <= k:
+        raise ValueError(f"kNN KL needs more than k={k} frames per side, got {len(p)}")
+    jitter = 1e-9 * max(float(np.std(p)), 1e-12)
+    p = p + rng.normal(scale=jitter, size=p.shape)
+    rho = cKDTree(p).query(p, k=k + 1)[0][:, k]
+    return KnnReference(p, rho, k, max_points, jitter)
 
 
 def kld_knn(
@@ -211,6 +352,7 @@ def kld_knn(
     k: int = 5,
     max_points: int | None = 20000,
     rng: np.random.Generator | None = None,
+    reference: KnnReference | None = None,
 ) -> float:
     r"""$k$-NN estimate of $\mathrm{KL}(p_{orig} \| q_{synth})$ (Wang, Kulkarni & Verdú 2009).
 
@@ -219,24 +361,20 @@ def kld_knn(
     other $n - 1$ original frames and $\nu_k(i)$ to its $k$-th neighbour among the $m$
     synthesized frames. Consecutive frames are nearly identical, so the pooled frames are
     subsampled at random to ``max_points`` per side (``rng``; default seed 0); duplicated
-    points are separated by a tiny jitter relative to the data scale.
+    points are separated by a tiny jitter relative to the data scale. ``reference``: the
+    original side prepared once by :func:`knn_reference` (``original``, ``k`` and
+    ``max_points`` are then taken from it).
     """
-    p, q = _pool(original), _pool(synthesized)
     rng = np.random.default_rng(0) if rng is None else rng
-    if max_points is not None:
-        if len(p) > max_points:
-            p = p[rng.choice(len(p), max_points, replace=False)]
-        if len(q) > max_points:
-            q = q[rng.choice(len(q), max_points, replace=False)]
+    if reference is None:
+        reference = knn_reference(original, k=k, max_points=max_points, rng=rng)
+    p, k = reference.points, reference.k
+    q = _subsample(_pool(synthesized), reference.max_points, rng)
     n, m, d = len(p), len(q), p.shape[1]
-    if n <= k or m < k:
+    if m < k:
         raise ValueError(f"kNN KL needs more than k={k} frames per side, got {n} and {m}")
-    scale = max(float(np.std(np.concatenate([p, q]))), 1e-12)
-    jitter = 1e-9 * scale
-    p = p + rng.normal(scale=jitter, size=p.shape)
-    q = q + rng.normal(scale=jitter, size=q.shape)
-    rho = cKDTree(p).query(p, k=k + 1)[0][:, k]
+    q = q + rng.normal(scale=reference.jitter, size=q.shape)
     nu = cKDTree(q).query(p, k=k)[0]
     nu = nu[:, k - 1] if nu.ndim == 2 else nu
     # Same k on both sides: the digamma terms of the general estimator cancel.
-    return float(d * np.mean(np.log(nu / rho)) + np.log(m / (n - 1)))
+    return float(d * np.mean(np.log(nu / reference.rho)) + np.log(m / (n - 1)))

@@ -22,9 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import re
-import tempfile
 import traceback
 from collections.abc import Mapping
 from pathlib import Path
@@ -32,6 +30,8 @@ from pathlib import Path
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from hmjax.files import atomic_file, atomic_path
 
 __all__ = [
     "COLUMNS",
@@ -121,17 +121,8 @@ def write_part(
     )
     table = table.replace_schema_metadata(meta)
     target = part_path(results_dir, stage, job)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            pq.write_table(table, handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(target, fsync=True) as handle:
+        pq.write_table(table, handle)
     failed = Path(results_dir) / "_failed" / f"{job}.json"
     failed.unlink(missing_ok=True)  # a successful rerun clears an old failure note
     return target
@@ -150,10 +141,8 @@ def record_failure(results_dir: str | Path, job: str, error: BaseException) -> P
         },
         indent=2,
     )
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=folder)
-    with os.fdopen(fd, "w") as handle:
+    with atomic_file(target, "w") as handle:
         handle.write(text)
-    os.replace(tmp, target)
     return target
 
 
@@ -192,14 +181,6 @@ def collect(results_dir: str | Path, out: str | Path | None = None) -> pd.DataFr
     for name, reason in problems:
         print(f"collect: {name}: {reason}")
     if out is not None:
-        out = Path(out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent)
-        os.close(fd)
-        try:
+        with atomic_path(out) as tmp:
             rows.to_parquet(tmp, index=False)
-            os.replace(tmp, out)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
     return rows

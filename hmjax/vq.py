@@ -15,20 +15,41 @@ compiles once for the whole growth.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from functools import partial
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from hmjax.batching import check_sequences
+from hmjax.batching import bucket, check_sequences
 from hmjax.em import covariance_floor
 from hmjax.params import JDBNParams, make_params
 
+_CHUNK = 1 << 16  # frames per assignment call when labelling many frames
 
-@partial(jax.jit, static_argnames="num_slots")
-def _assign(frames, codewords, active, num_slots):
-    """Nearest active codeword of each frame, with per-cell counts, sums and distortion."""
+
+def _num_slots(num_codewords: int) -> int:
+    """Codebook slots: ``K`` rounded up to a multiple of 8, so one compilation serves
+    several ``K`` (the unused slots stay inactive)."""
+    return 8 * -(-num_codewords // 8)
+
+
+def _rng(key: jax.Array) -> np.random.Generator:
+    """A numpy generator seeded by a JAX key (host-side draws compile nothing)."""
+    return np.random.default_rng(np.asarray(jax.random.key_data(key)).ravel())
+
+
+def _padded(x: np.ndarray, rows: int, dtype) -> tuple[jax.Array, jax.Array]:
+    """``x`` padded with zero rows to ``rows`` rows, and weights (1 real, 0 padding)."""
+    out = np.zeros((rows, x.shape[1]), dtype)
+    out[: len(x)] = x
+    weights = np.zeros(rows, dtype)
+    weights[: len(x)] = 1.0
+    return jnp.asarray(out), jnp.asarray(weights)
+
+
+def _assign(frames, weights, codewords, active):
+    """Nearest active codeword of each frame, with weighted per-cell counts, sums and
+    distortion."""
     dist = (
         jnp.sum(frames**2, 1, keepdims=True)
         - 2.0 * frames @ codewords.T
@@ -36,11 +57,45 @@ def _assign(frames, codewords, active, num_slots):
     )
     dist = jnp.where(active[None, :], dist, jnp.inf)
     labels = jnp.argmin(dist, axis=1)
-    best = jnp.maximum(jnp.min(dist, axis=1), 0.0)
-    counts = jax.ops.segment_sum(jnp.ones_like(best), labels, num_slots)
-    sums = jax.ops.segment_sum(frames, labels, num_slots)
+    best = jnp.maximum(jnp.min(dist, axis=1), 0.0) * weights
+    num_slots = codewords.shape[0]
+    counts = jax.ops.segment_sum(weights, labels, num_slots)
+    sums = jax.ops.segment_sum(frames * weights[:, None], labels, num_slots)
     cell_dist = jax.ops.segment_sum(best, labels, num_slots)
     return labels, counts, sums, cell_dist
+
+
+_assign_jit = jax.jit(_assign)
+
+
+@jax.jit
+def _lloyd(frames, weights, codewords, active, rel_tol, max_iters):
+    """Lloyd iterations until the distortion drops by less than ``rel_tol`` (relative),
+    ``max_iters`` iterations, or an active cell is empty (returned unchanged for the host
+    to re-seed). Returns ``(codewords, iterations used, an active cell is empty)``."""
+    total = jnp.sum(weights)
+
+    def body(carry):
+        it, prev, codewords, _, _ = carry
+        _, counts, sums, cell = _assign(frames, weights, codewords, active)
+        empty = jnp.any(active & (counts == 0))
+        filled = (active & (counts > 0))[:, None]
+        centroids = jnp.where(filled, sums / jnp.maximum(counts, 1e-30)[:, None], codewords)
+        distortion = jnp.sum(cell) / total
+        converged = prev - distortion <= rel_tol * jnp.maximum(distortion, 1e-30)
+        codewords = jnp.where(empty, codewords, centroids)
+        return it + 1, jnp.where(empty, jnp.inf, distortion), codewords, empty, converged
+
+    def cond(carry):
+        it, _, _, empty, converged = carry
+        return (it < max_iters) & ~empty & ~converged
+
+    inf = jnp.asarray(jnp.inf, frames.dtype)
+    no = jnp.asarray(False)
+    it, _, codewords, empty, _ = jax.lax.while_loop(
+        cond, body, (jnp.asarray(0), inf, codewords, no, no)
+    )
+    return codewords, it, empty
 
 
 def _principal_offset(cell_frames: np.ndarray, scale: float) -> np.ndarray:
@@ -59,6 +114,11 @@ def lbg(
     split_scale: float = 0.2,
 ) -> tuple[np.ndarray, np.ndarray, float]:
     """LBG codebook of ``num_codewords`` codewords.
+
+    Each round of Lloyd refinement runs as one jitted ``while_loop``; splitting and the
+    (rare) re-seeding of an emptied cell happen on the host between rounds. The frames are
+    padded to a size with 4 significant bits and the codebook to a multiple of 8 slots
+    (masked), so a grid over ``K`` compiles a handful of times, not once per ``K``.
 
     Args:
         key: PRNG key (a small jitter breaks ties between split halves).
@@ -80,21 +140,32 @@ def lbg(
         raise ValueError(f"num_codewords must be >= 1, got {num_codewords}")
     if n < num_codewords:
         raise ValueError(f"{n} frames cannot make {num_codewords} codewords")
-    xj = jnp.asarray(x, dtype=jnp.zeros(()).dtype)
-    codewords = np.zeros((num_codewords, dim))
+    dtype = jnp.zeros(()).dtype
+    xj, weights = _padded(x, bucket(n, 4), dtype)
+    slots = _num_slots(num_codewords)
+    codewords = np.zeros((slots, dim))
     codewords[0] = x.mean(0)
-    active = np.zeros(num_codewords, bool)
+    active = np.zeros(slots, bool)
     active[0] = True
-    jitter = np.asarray(jax.random.normal(key, (num_codewords, dim))) * 1e-6
+    jitter = _rng(key).normal(size=(slots, dim)) * 1e-6
+
+    def assign(codewords):
+        out = _assign_jit(xj, weights, jnp.asarray(codewords, dtype), jnp.asarray(active))
+        labels, counts, sums, cell = (np.array(a, np.float64) for a in out)
+        return labels[:n].astype(np.int64), counts, cell
 
     def refine(codewords):
-        prev = np.inf
-        for _ in range(max_lloyd_iters):
-            labels, counts, sums, cell = (
-                np.array(a) for a in _assign(xj, codewords, active, num_codewords)
+        budget = max_lloyd_iters
+        while True:
+            out, used, empty = _lloyd(
+                xj, weights, jnp.asarray(codewords, dtype), jnp.asarray(active), rel_tol, budget
             )
-            empty = np.flatnonzero(active & (counts == 0))
-            for slot in empty:  # re-seed: split the cell of largest distortion
+            codewords = np.array(out, np.float64)
+            budget -= int(used)
+            labels, counts, cell = assign(codewords)
+            if not bool(empty) or budget <= 0:
+                return codewords, labels, counts, cell
+            for slot in np.flatnonzero(active & (counts == 0)):  # split the worst cell
                 big = int(np.argmax(np.where(active, cell, -1.0)))
                 members = x[labels == big]
                 if len(members) < 2 or cell[big] <= 0:
@@ -104,15 +175,6 @@ def lbg(
                 offset = _principal_offset(members, split_scale)
                 codewords[slot], codewords[big] = codewords[big] + offset, codewords[big] - offset
                 cell[big] = 0.0
-            if empty.size:
-                prev = np.inf
-                continue
-            codewords = np.where(active[:, None], sums / np.maximum(counts, 1)[:, None], codewords)
-            distortion = cell.sum() / n
-            if prev - distortion <= rel_tol * max(distortion, 1e-300):
-                break
-            prev = distortion
-        return codewords, labels, counts, cell
 
     while True:
         codewords, labels, counts, cell = refine(codewords)
@@ -130,11 +192,28 @@ def lbg(
             codewords[slot] = codewords[i] + offset + jitter[slot]
             codewords[i] = codewords[i] - offset
             active[slot] = True
-    labels, _, _, cell = (np.array(a) for a in _assign(xj, codewords, active, num_codewords))
-    distortion = float(cell.sum() / n)
+    codewords = codewords[:num_codewords]
     if len(np.unique(codewords, axis=0)) < num_codewords:
         raise ValueError(f"fewer than {num_codewords} distinct frames in the data")
-    return codewords, labels, distortion
+    return codewords, labels, float(cell.sum() / n)
+
+
+def assign_labels(frames, codewords) -> np.ndarray:
+    """Nearest codeword of each of ``(N, D)`` frames, in fixed-size chunks (one
+    compilation for any ``N``)."""
+    x = np.asarray(frames, np.float64)
+    dtype = jnp.zeros(()).dtype
+    k = len(codewords)
+    slots = np.zeros((_num_slots(k), x.shape[1]))
+    slots[:k] = codewords
+    active = jnp.asarray(np.arange(len(slots)) < k)
+    slots = jnp.asarray(slots, dtype)
+    rows = min(_CHUNK, bucket(len(x), 4))
+    labels = []
+    for start in range(0, len(x), rows):
+        chunk, weights = _padded(x[start : start + rows], rows, dtype)
+        labels.append(np.asarray(_assign_jit(chunk, weights, slots, active)[0]))
+    return np.concatenate(labels)[: len(x)].astype(np.int64)
 
 
 def init_lbg(
@@ -177,19 +256,18 @@ def init_lbg(
     key_sub, key_lbg = jax.random.split(key)
     sub = z
     if num_frames > max_frames:
-        idx = np.sort(np.asarray(jax.random.choice(key_sub, num_frames, (max_frames,), False)))
-        sub = z[idx]
-    codewords, _, _ = lbg(key_lbg, sub, num_states, rel_tol=rel_tol)
-    active = jnp.ones(num_states, bool)
-    labels = np.asarray(
-        _assign(jnp.asarray(z, jnp.zeros(()).dtype), codewords, active, num_states)[0]
-    )
+        sub = z[np.sort(_rng(key_sub).choice(num_frames, max_frames, replace=False))]
+    codewords, labels, _ = lbg(key_lbg, sub, num_states, rel_tol=rel_tol)
+    if sub is not z:
+        labels = assign_labels(z, codewords)
 
     global_var = joint.var(0)
     means = np.zeros((num_states, joint.shape[1]))
     covs = np.zeros((num_states, joint.shape[1], joint.shape[1]))
+    order = np.argsort(labels, kind="stable")
+    bounds = np.searchsorted(labels[order], np.arange(num_states + 1))
     for k in range(num_states):
-        cell = joint[labels == k]
+        cell = joint[order[bounds[k] : bounds[k + 1]]]
         if len(cell) == 0:  # a cell emptied by the full-data assignment keeps its codeword
             means[k] = codewords[k] * std + mean
             covs[k] = np.diag(global_var)  # the floor below is added on top

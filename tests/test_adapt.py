@@ -138,6 +138,11 @@ def test_adapt_moves_toward_new_data_and_compiles_once(rng):
     size = adapt_module._adapt_step._cache_size()
     adapt(params, speech, head, 3, opts)
     assert adapt_module._adapt_step._cache_size() == size
+    # C3-2 (covariances too) shares C3-1's compilation: update_covs is traced.
+    both, _ = adapt(params, speech, head, 2, opts._replace(update_covs=True))
+    assert adapt_module._adapt_step._cache_size() == size
+    assert not np.allclose(both.speech_covs, adapted.speech_covs)
+    np.testing.assert_array_equal(adapted.speech_covs, params.speech_covs)  # C3-1: means only
 
 
 def test_adapt_step_needs_head(rng):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import hmjax
-from hmjax.batching import padding_fraction, plan_lanes
+from hmjax.batching import bucket, padding_fraction, plan_lanes
 
 
 def test_lognormal_length_mix_pads_less_than_ten_percent(rng):
@@ -42,3 +42,26 @@ def test_a_single_array_is_not_a_list_of_sequences(rng):
         hmjax.pack([])
     with pytest.raises(ValueError, match="speech sequence 1 has dimension 3, not 2"):
         hmjax.pack([rng.normal(size=(4, 2)), rng.normal(size=(4, 3))])
+
+
+def test_bucket_keeps_a_few_significant_bits():
+    for bits in (1, 3, 4):
+        for n in range(1, 5000):
+            b = bucket(n, bits)
+            assert n <= b <= n * (1 + 2.0 ** (1 - bits))
+            m = b >> max(b.bit_length() - bits, 0)
+            assert m << max(b.bit_length() - bits, 0) == b  # at most `bits` significant bits
+    assert [bucket(n, 3) for n in (7, 8, 9, 1800)] == [7, 8, 10, 2048]
+
+
+def test_similar_data_sets_share_one_shape(rng):
+    # The training parts of different CV folds: same length mix, slightly different sizes.
+    # Without rounding, each would need its own number of lanes (one compilation each).
+    shapes, lanes_needed = set(), set()
+    for n in (3170, 3180, 3190, 3200, 3210, 3220):
+        lengths = np.clip(rng.lognormal(np.log(420), 0.6, n), 60, 1800).astype(int)
+        layout = plan_lanes(lengths)
+        shapes.add((layout.lane_length, layout.num_lanes))
+        lanes_needed.add(len(np.unique(layout.lane)))
+        assert padding_fraction(layout) < 0.10
+    assert len(shapes) <= 2 < len(lanes_needed)

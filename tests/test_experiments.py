@@ -243,3 +243,27 @@ def test_joblib_multirun_two_jobs_and_a_failed_job_keeps_the_others(tmp_path):
     assert after == before
     notes = list((out / "results" / "_failed").glob("*.json"))
     assert len(notes) == 1 and "K100000" in notes[0].name
+
+
+def test_scorer_equals_the_metric_functions(rng):
+    from hmjax import metrics
+    from hmjax.protocol.conditions import Scorer, Settings
+
+    fs = simulate_feature_set(0, num_utterances=60, median_s=1.5)
+    folds = make_folds(fs, 2)
+    fd = prepare_fold(fs, folds[1], folds[0])
+    speech, head = fd.test_synthetic, fd.test_synthetic_head
+    synth = [0.5 * h + rng.normal(size=h.shape) for h in head]
+    settings = Settings(eval=pconfig.EvalConfig(knn_max_points=500))
+    values, per = Scorer(speech, head, settings, np.random.default_rng(0))(
+        synth, np.random.default_rng(1)
+    )
+    for name, other in (("sh", speech), ("h", head)):
+        mean, each = metrics.turn_cca(synth, other)
+        assert values[f"cca_{name}_turn"] == pytest.approx(mean, abs=1e-10)
+        np.testing.assert_allclose(per[f"cca_{name}_turn"], each, atol=1e-10)
+        assert values[f"cca_{name}_global"] == pytest.approx(metrics.global_cca(synth, other))
+        assert np.isfinite(values[f"cca_{name}_turn_mismatched"])
+    assert values["kld"] == pytest.approx(metrics.kld_gaussian(head, synth), rel=1e-9)
+    knn = metrics.kld_knn(head, synth, max_points=500, rng=np.random.default_rng(2))
+    assert values["kld_knn"] == pytest.approx(knn, abs=0.3)  # other subsamples, same estimate

@@ -144,3 +144,22 @@ def test_segment_cca_matches_per_utterance_svd(rng):
     expected = [svd_cca(x, y) for x, y in zip(xs, ys, strict=True)]
     np.testing.assert_allclose(got, expected, atol=1e-6)
     np.testing.assert_allclose(got, [first_cca(x, y) for x, y in zip(xs, ys, strict=True)])
+
+
+def test_cca_against_a_reference_equals_the_list_metrics(rng):
+    from hmjax.metrics import cca_against, pool, reference
+
+    xs, ys = [], []
+    for n in (2, 9, 60, 140):
+        x, y = _correlated(rng, n=n, dx=3, dy=6)
+        xs.append(x + 5.0)
+        ys.append(y - 2.0)
+    ref = reference(ys)
+    for candidate in (xs, pool(xs)):
+        values, glob = cca_against(candidate, ref)
+        expected = [first_cca(x, y) for x, y in zip(xs, ys, strict=True)]
+        np.testing.assert_allclose(values, expected, atol=1e-9)
+        assert glob == pytest.approx(global_cca(xs, ys), abs=1e-12)
+    np.testing.assert_allclose(ref.cov, np.cov(np.concatenate(ys).T))
+    with pytest.raises(ValueError, match="equal lengths"):
+        cca_against([x[:-1] for x in xs], ref)

@@ -4,7 +4,8 @@ Optional per utterance: ``NAME.txt`` (transcript) and ``NAME.TextGrid`` (word in
 the ``words`` tier, read with praatio). Optional ``speakers.csv`` with columns ``name,
 speaker[, session, gender, emotion]`` maps names to speakers; an unlisted name is its own
 speaker (so speaker-mean normalisation never mixes unknown voices). This is the format of
-the simulated demo corpus and of ``../shared/data/real-clips``.
+the simulated demo corpus and of ``../shared/data/real-clips``. ``NAME.bvh`` is read by
+:func:`hmjax.render.bvh.read_bvh` (joint ``bvh_joint``), the module that also writes BVH.
 """
 
 from __future__ import annotations

@@ -23,8 +23,9 @@ happy 1.3, angry 1.6, sad 0.6) and $g$ the speaker's gains (:class:`HeadStyle`).
    high on emphasised, louder, higher syllables. Events are its local maxima above 0.6
    (at least 250 ms apart) and fast F0 rises ($\\dot s > 12$ st/s, 300 ms apart). Each
    event adds a 200 ms raised-cosine pulse of height $\\pm g_{nod} E \\min(p, 3) \\cdot
-   \\mathrm{LogNormal}(0, 0.3)$ (90 % downward); the pulses plus a continuous term
-   $-0.8\\, g_{nod} E\\, \\overline{p}_{100\\,ms}$ form the drive $u$.
+   \\mathrm{LogNormal}(0, 0.3)$ (90 % downward: pitch > 0 is chin down, as in
+   :mod:`hmjax.render.bvh`); the pulses plus a continuous term
+   $0.8\\, g_{nod} E\\, \\overline{p}_{100\\,ms}$ form the drive $u$.
    Pitch $= H_{2.2, 0.45}(D\\,u)$: an underdamped nod with a rebound.
 3. **Turns and drift (yaw).** Phrase boundaries are the first speech onset and each
    onset after a pause of >= 150 ms. At each, the yaw target becomes
@@ -167,11 +168,11 @@ def simulate_head(
     events = _peaks(score, 0.6, int(0.25 * FPS))
     slope = np.gradient(semis) * FPS
     rises = _peaks(active * voiced * np.maximum(slope - 12.0, 0.0) / 12.0, 0.5, int(0.3 * FPS))
-    drive = -0.8 * style.nod_gain * energy * uniform_filter1d(score, int(0.1 * FPS))
+    drive = 0.8 * style.nod_gain * energy * uniform_filter1d(score, int(0.1 * FPS))
     pulse = np.hanning(int(0.2 * FPS) + 2)[1:-1]  # a smooth 200 ms push
     for i in sorted(set(events) | set(rises)):
         strength = min(max(score[i], 0.5 * (slope[i] - 12.0) / 12.0 + 0.5), 3.0)
-        sign = -1.0 if rng.random() < 0.9 else 1.0
+        sign = 1.0 if rng.random() < 0.9 else -1.0  # pitch > 0: chin down
         height = sign * style.nod_gain * energy * strength * rng.lognormal(0.0, 0.3)
         seg = drive[i : i + pulse.size]
         seg += height * pulse[: seg.size]

@@ -18,7 +18,6 @@ import hashlib
 import json
 import os
 import re
-import tempfile
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +30,7 @@ from hmjax.features.errors import BadInputError, Exclusion, exclusion_from_error
 from hmjax.features.headmotion import load_head
 from hmjax.features.parallel import parallel_map
 from hmjax.features.prosody import ProsodyConfig, prosody
+from hmjax.files import atomic_file
 
 __all__ = [
     "CorpusFeatures",
@@ -293,14 +293,8 @@ def _read_cache(path: str, key: str, num_frames: int) -> dict[str, np.ndarray] |
 def _write_cache(path: str, key: str, arrays: Mapping[str, np.ndarray]) -> None:
     # Temporary file in the same directory, then an atomic rename: a crash or a
     # concurrent run never leaves a half-written entry under the final name.
-    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, key=np.array(key), **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(path) as f:
+        np.savez(f, key=np.array(key), **arrays)
 
 
 def _run_job(job: _Job) -> tuple[dict[str, np.ndarray], str] | tuple[str, str]:

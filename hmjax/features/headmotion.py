@@ -14,13 +14,11 @@ raises :class:`BadInputError` naming the file, the gap length and where it is.
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
-from scipy.spatial.transform import Rotation
 
 from hmjax.features.errors import BadInputError
 
@@ -205,82 +203,15 @@ def read_headpose_csv(
     return HeadMotion(out, fps, source_fps, int(gap_frames.sum()))
 
 
-def read_bvh(
-    path: str | Path,
-    *,
-    joint: str | tuple[str, ...] = "Head",
-    fps: float = HEAD_FPS,
-    max_gap_s: float = DEFAULT_MAX_GAP_S,
-) -> HeadMotion:
-    """Read a joint's local rotation from a BVH file as (pitch, yaw, roll) at ``fps``.
+def read_bvh(path: str | Path, **options) -> HeadMotion:
+    """Read head rotation from a BVH file; see :func:`hmjax.render.bvh.read_bvh`.
 
-    Rotation channels may come in any order (``Zrotation Xrotation Yrotation`` ...): BVH
-    applies them as intrinsic rotations in channel order, ``R = R_c1 R_c2 R_c3``. With a
-    tuple of joints (e.g. ``("Neck", "Head")``), their local rotations are composed parent
-    first, giving the head relative to the neck's parent. The frame time comes from the
-    file's ``Frame Time:`` line; other rates are resampled.
-
-    Raises:
-        BadInputError: missing file, malformed BVH, or the named joint absent / without
-            rotation channels.
+    The BVH format (reading and writing) lives in :mod:`hmjax.render.bvh`; this name stays
+    here so every head-motion reader is in one place.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise BadInputError(path, "missing file")
-    joints = (joint,) if isinstance(joint, str) else tuple(joint)
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as err:
-        raise BadInputError(path, f"unreadable BVH ({err})") from err
-    channels, motion_at = _bvh_channels(text, path)
-    lines = text[motion_at:].splitlines()
-    frame_time = None
-    rows: list[list[float]] = []
-    for line in lines:
-        stripped = line.strip()
-        if not stripped or stripped.upper() == "MOTION" or stripped.startswith("Frames:"):
-            continue
-        if stripped.startswith("Frame Time:"):
-            frame_time = float(stripped.split(":", 1)[1])
-            continue
-        rows.append([float(v) for v in stripped.split()])
-    if frame_time is None or frame_time <= 0:
-        raise BadInputError(path, "no valid 'Frame Time:' line")
-    total = sum(len(c) for c in channels.values())
-    if not rows or any(len(r) != total for r in rows):
-        raise BadInputError(path, f"motion rows do not have {total} values (or no rows)")
-    data = np.asarray(rows, dtype=np.float64)
-    offsets, start = {}, 0
-    for name, chans in channels.items():
-        offsets[name] = start
-        start += len(chans)
-    rotation = Rotation.identity(data.shape[0])
-    nan = np.zeros(data.shape[0], dtype=bool)
-    for name in joints:
-        if name not in channels:
-            raise BadInputError(path, f"no joint named {name!r} (joints: {list(channels)})")
-        rot = [(i, c[0].upper()) for i, c in enumerate(channels[name]) if c.endswith("rotation")]
-        if len(rot) != 3:
-            raise BadInputError(path, f"joint {name!r} has no 3 rotation channels")
-        columns = [offsets[name] + i for i, _ in rot]
-        euler = data[:, columns]
-        nan |= ~np.all(np.isfinite(euler), axis=1)
-        # Upper-case axes: intrinsic rotations in channel order (the BVH convention).
-        order = "".join(axis for _, axis in rot)
-        rotation = rotation * Rotation.from_euler(order, np.nan_to_num(euler), degrees=True)
-    roll_yaw_pitch = rotation.as_euler("ZYX", degrees=True)  # R = Rz(roll) Ry(yaw) Rx(pitch)
-    angles = roll_yaw_pitch[:, [2, 1, 0]]
-    angles[nan] = np.nan
-    source_fps = 1.0 / frame_time
-    if abs(source_fps - round(source_fps)) < 0.05:
-        # "Frame Time: 0.008333" means 120 fps; 6 printed decimals are not a drift.
-        source_fps = float(round(source_fps))
-    filled, missing = fill_gaps(angles, source_fps, max_gap_s, path)
-    if abs(source_fps - fps) < 1e-6:
-        return HeadMotion(filled, fps, source_fps, int(missing.sum()))
-    times = np.arange(data.shape[0]) / source_fps
-    num_frames = int(round(data.shape[0] * fps / source_fps))
-    return HeadMotion(resample_angles(times, filled, num_frames, fps), fps, source_fps, 0)
+    from hmjax.render.bvh import read_bvh as _read_bvh  # here: hmjax.render imports us
+
+    return _read_bvh(path, **options)
 
 
 def load_head(path: str | Path, fmt: str, **options) -> HeadMotion:
@@ -293,37 +224,6 @@ def load_head(path: str | Path, fmt: str, **options) -> HeadMotion:
     if fmt == "csv" and isinstance(options.get("angle_columns"), list):
         options = {**options, "angle_columns": tuple(options["angle_columns"])}
     return readers[fmt](path, **options)
-
-
-_BVH_TOKEN = re.compile(r"\S+")
-
-
-def _bvh_channels(text: str, path: Path) -> tuple[dict[str, list[str]], int]:
-    """Joint name -> channel names, in file order, and the offset of the MOTION section."""
-    match = re.search(r"^\s*MOTION\s*$", text, flags=re.MULTILINE)
-    if not text.lstrip().startswith("HIERARCHY") or match is None:
-        raise BadInputError(path, "not a BVH file (no HIERARCHY / MOTION sections)")
-    tokens = _BVH_TOKEN.findall(text[: match.start()])
-    channels: dict[str, list[str]] = {}
-    current = None
-    i = 0
-    while i < len(tokens):
-        tok = tokens[i]
-        if tok in ("ROOT", "JOINT"):
-            current = tokens[i + 1]
-            i += 2
-            continue
-        if tok == "End":  # End Site: no channels
-            current = None
-        elif tok == "CHANNELS" and current is not None:
-            count = int(tokens[i + 1])
-            channels[current] = tokens[i + 2 : i + 2 + count]
-            i += 2 + count
-            continue
-        i += 1
-    if not channels:
-        raise BadInputError(path, "BVH hierarchy declares no channels")
-    return channels, match.end()
 
 
 def _runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

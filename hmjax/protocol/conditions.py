@@ -30,7 +30,14 @@ from hmjax import metrics
 from hmjax.protocol.config import AdaptConfig, EvalConfig, ModelConfig, TrainConfig
 from hmjax.protocol.folds import FoldData
 
-__all__ = ["Settings", "evaluate", "grid_rows", "table1_rows", "train_natural"]
+__all__ = [
+    "Settings",
+    "evaluate",
+    "grid_rows",
+    "table1_rows",
+    "train_conditions",
+    "train_natural",
+]
 
 TURN_METRICS = ("cca_sh_turn", "cca_h_turn")
 
@@ -61,9 +68,14 @@ def _history(info, n):
     return [jax.tree.map(lambda x, i=i: x[i], info.params_history) for i in range(n)]
 
 
-def train_natural(key, speech, head, num_states: int, num_iters: int, settings: Settings):
+def train_natural(
+    key, speech, head, num_states: int, num_iters: int, settings: Settings, *, packed=None
+):
     """LBG initialisation (on at most ``train.init_max_frames`` frames of whole utterances)
-    + EM on all frames with per-iteration snapshots; returns the list of models."""
+    + EM on all frames with per-iteration snapshots; returns the list of models.
+
+    ``packed``: the same sequences already packed (:meth:`FoldData.packed`), reused.
+    """
     import hmjax
 
     key, key_subset = jax.random.split(key)
@@ -77,24 +89,29 @@ def train_natural(key, speech, head, num_states: int, num_iters: int, settings: 
         init_speech = [speech[i] for i in take]
         init_head = [head[i] for i in take]
     params = hmjax.init_lbg(key, init_speech, init_head, num_states=num_states)
-    _, info = hmjax.fit(
-        params,
-        speech,
-        head,
-        num_iters,
-        covariance_reg=settings.model.covariance_reg,
-        return_history=True,
-    )
+    options = dict(covariance_reg=settings.model.covariance_reg, return_history=True)
+    if packed is None:
+        _, info = hmjax.fit(params, speech, head, num_iters, **options)
+    else:
+        _, info = hmjax.fit_batch(
+            params, packed.batch, num_iters, features=packed.features, **options
+        )
     return _history(info, num_iters)
 
 
-def adapt_history(prior, speech, head, num_iters: int, update_covs: bool, settings: Settings):
+def adapt_history(
+    prior, speech, head, num_iters: int, update_covs: bool, settings: Settings, *, packed=None
+):
     """MAP adaptation of ``prior`` with per-iteration snapshots (Sec. 4.3)."""
-    from hmjax.adapt import adapt
+    from hmjax.adapt import adapt, adapt_batch
 
-    _, info = adapt(
-        prior, speech, head, num_iters, settings.map_options(update_covs), return_history=True
-    )
+    options = settings.map_options(update_covs)
+    if packed is None:
+        _, info = adapt(prior, speech, head, num_iters, options, return_history=True)
+    else:
+        _, info = adapt_batch(
+            prior, packed.batch, num_iters, options, features=packed.features, return_history=True
+        )
     return _history(info, num_iters)
 
 
@@ -107,16 +124,17 @@ def _mmse_many(stacked, batch):
     return jax.vmap(lambda p: smooth_batch(p, batch).smoothed_probs @ p.head_means)(stacked)
 
 
-def synthesize_many(models, speech, settings: Settings) -> list[list[np.ndarray]]:
-    """:func:`hmjax.synthesize` of the same speech under several models of one shape."""
-    if settings.model.synthesis != "mmse" or len(models) == 1:
+def synthesize_many(models, speech, settings: Settings, *, packed=None) -> list[list[np.ndarray]]:
+    """:func:`hmjax.synthesize` of the same speech under several models of one shape
+    (``packed``: the speech already packed, reused)."""
+    if settings.model.synthesis != "mmse":
         return [synthesize(p, speech, settings) for p in models]
     from hmjax.batching import unpack
     from hmjax.decode import prepare
     from hmjax.synthesis import lowpass
 
-    stacked = jax.tree.map(lambda *xs: jax.numpy.stack(xs), *models)
-    batch, layout = prepare(models[0], speech)
+    stacked = jax.tree.map(lambda *xs: np.stack(xs), *jax.device_get(models))
+    batch, layout = prepare(models[0], speech) if packed is None else packed[:2]
     out = np.asarray(_mmse_many(stacked, batch))
     heads = [unpack(o, layout) for o in out]
     if settings.model.smooth_hz is not None:
@@ -136,6 +154,45 @@ def synthesize(params, speech, settings: Settings):
     )
 
 
+class Scorer:
+    """Metrics of synthesized head motion against one test part (its speech and original
+    head), with that part's statistics (:func:`hmjax.metrics.reference`, the original
+    head's Gaussian and kNN reference) computed once for every model scored on it."""
+
+    def __init__(self, speech, head, settings: Settings, rng: np.random.Generator):
+        self.speech, self.head, self.settings = speech, head, settings
+        self.refs = {"sh": metrics.reference(speech), "h": metrics.reference(head)}
+        h = self.refs["h"]
+        self.head_gaussian = metrics.ridged(h.mean, h.cov)
+        self.knn = metrics.knn_reference(
+            head, k=settings.eval.knn_k, max_points=settings.eval.knn_max_points, rng=rng
+        )
+
+    def __call__(
+        self, synth, rng: np.random.Generator, *, with_knn=True, with_baselines=True
+    ) -> tuple[dict[str, float], dict[str, np.ndarray]]:
+        """See :func:`evaluate`."""
+        out, per = {}, {}
+        pooled = metrics.pool(synth)
+        for name, other in (("sh", self.speech), ("h", self.head)):
+            values, glob = metrics.cca_against(pooled, self.refs[name])
+            finite = values[np.isfinite(values)]
+            out[f"cca_{name}_turn"] = float(finite.mean()) if finite.size else float("nan")
+            per[f"cca_{name}_turn"] = values
+            out[f"cca_{name}_global"] = glob
+            if not with_baselines:
+                continue
+            mx, my = metrics.mismatched_pairs(synth, other, rng)
+            out[f"cca_{name}_turn_mismatched"] = metrics.turn_cca(mx, my)[0]
+            out[f"cca_{name}_global_mismatched"] = metrics.global_cca(mx, my)
+        q = metrics.ridged(pooled.mean, pooled.cov)
+        out["kld"] = metrics.gaussian_kl(*self.head_gaussian, *q)  # KL(p_orig || q_synth)
+        if with_knn:
+            frames = [pooled.centred + pooled.mean]
+            out["kld_knn"] = metrics.kld_knn(self.head, frames, rng=rng, reference=self.knn)
+        return out, per
+
+
 def evaluate(
     synth: Sequence[np.ndarray],
     speech: Sequence[np.ndarray],
@@ -151,25 +208,10 @@ def evaluate(
     Returns ``(aggregates, per_item)``: aggregates keyed by the metric names of the output
     contract, and the per-utterance turn-level values (``cca_sh_turn``, ``cca_h_turn``).
     ``with_baselines=False`` skips the mismatched-pairs variants (the grid does not plot
-    them).
+    them). To score several models on one test part, build one :class:`Scorer`.
     """
-    out, per = {}, {}
-    for name, other in (("sh", speech), ("h", head)):
-        mean, values = metrics.turn_cca(synth, other)
-        out[f"cca_{name}_turn"] = mean
-        per[f"cca_{name}_turn"] = values
-        out[f"cca_{name}_global"] = metrics.global_cca(synth, other)
-        if not with_baselines:
-            continue
-        mx, my = metrics.mismatched_pairs(synth, other, rng)
-        out[f"cca_{name}_turn_mismatched"] = metrics.turn_cca(mx, my)[0]
-        out[f"cca_{name}_global_mismatched"] = metrics.global_cca(mx, my)
-    out["kld"] = metrics.kld_gaussian(head, synth)  # KL(p_orig || q_synth)
-    if with_knn:
-        out["kld_knn"] = metrics.kld_knn(
-            head, synth, k=settings.eval.knn_k, max_points=settings.eval.knn_max_points, rng=rng
-        )
-    return out, per
+    scorer = Scorer(speech, head, settings, rng)
+    return scorer(synth, rng, with_knn=with_knn, with_baselines=with_baselines)
 
 
 def reference(fd: FoldData, rng) -> dict[str, float]:
@@ -222,15 +264,75 @@ def _utterance_rows(condition, fold, num_states, iteration, per, ids, voices):
     return rows
 
 
-def _tests(fd: FoldData, condition: str):
+def _tests(fd: FoldData, condition: str, cfg: Settings):
+    """``(speech, head, ids, voices, packed speech, scorer)`` of the condition's test part."""
     if condition == "M1":
-        return fd.test_natural, fd.test_head, fd.test_ids, [""] * len(fd.test_ids)
-    return (
-        fd.test_synthetic,
-        fd.test_synthetic_head,
-        fd.test_synthetic_ids,
-        fd.test_synthetic_voices,
-    )
+        part = (fd.test_natural, fd.test_head, fd.test_ids, [""] * len(fd.test_ids))
+        name = "test_natural"
+    else:
+        part = (
+            fd.test_synthetic,
+            fd.test_synthetic_head,
+            fd.test_synthetic_ids,
+            fd.test_synthetic_voices,
+        )
+        name = "test_synthetic"
+    speech, head = part[:2]
+    rng = np.random.default_rng([cfg.eval.seed, len(speech)])
+    key = ("scorer", name, cfg.eval.knn_k, cfg.eval.knn_max_points)
+    scorer = fd.cached(key, lambda: Scorer(speech, head, cfg, rng))
+    return (*part, fd.packed(name), scorer)
+
+
+_NATURAL = ("train_natural", "train_head")
+_SYNTHETIC = ("train_synthetic", "train_synthetic_head")
+
+
+def _train(key, fd: FoldData, part, num_states, num_iters, cfg):
+    """:func:`train_natural` on a training part of ``fd`` (packed once per fold)."""
+    speech, head = (getattr(fd, name) for name in part)
+    packed = fd.packed(*part)
+    return train_natural(key, speech, head, num_states, num_iters, cfg, packed=packed)
+
+
+def _adapt(prior, fd: FoldData, num_iters, update_covs, cfg):
+    """:func:`adapt_history` on the fold's parallel corpus (packed once per fold)."""
+    speech, head = (getattr(fd, name) for name in _SYNTHETIC)
+    packed = fd.packed(*_SYNTHETIC)
+    return adapt_history(prior, speech, head, num_iters, update_covs, cfg, packed=packed)
+
+
+def train_conditions(
+    fd: FoldData, conditions: Sequence[str], settings: Settings, key, choices=None
+) -> dict[str, tuple]:
+    """The jDBN of each condition, trained on the fold's training part.
+
+    M1 and C1 share the natural-speech model; C2 is trained on the parallel corpus; C3-1 /
+    C3-2 are the natural model MAP-adapted on it. K and iteration counts are the paper's
+    (``settings``) unless ``choices`` overrides them (``{condition: (num_states,
+    iterations)}``, e.g. from the grid).
+
+    Returns:
+        ``{condition: (params, num_states, iterations)}`` for the requested conditions.
+    """
+    cfg = settings
+    choices = dict(choices or {})
+    k_nat, it_nat = choices.get("M1", (cfg.model.num_states, cfg.train.num_iters))
+    k_c2, it_c2 = choices.get("C2", (cfg.model.c2_num_states, cfg.train.c2_num_iters))
+    it_31 = choices.get("C3-1", (k_nat, cfg.adapt.c31_iters))[1]
+    it_32 = choices.get("C3-2", (k_nat, cfg.adapt.c32_iters))[1]
+    key_nat, key_c2 = jax.random.split(key)
+    models = {}
+    if {"M1", "C1", "C3-1", "C3-2"} & set(conditions):
+        natural = _train(key_nat, fd, _NATURAL, k_nat, it_nat, cfg)[-1]
+        models["M1"] = models["C1"] = (natural, k_nat, it_nat)
+    if "C2" in conditions:
+        models["C2"] = (_train(key_c2, fd, _SYNTHETIC, k_c2, it_c2, cfg)[-1], k_c2, it_c2)
+    if "C3-1" in conditions:
+        models["C3-1"] = (_adapt(models["M1"][0], fd, it_31, False, cfg)[-1], k_nat, it_31)
+    if "C3-2" in conditions:
+        models["C3-2"] = (_adapt(models["M1"][0], fd, it_32, True, cfg)[-1], k_nat, it_32)
+    return {c: models[c] for c in conditions}
 
 
 def table1_rows(fd: FoldData, fold: int, settings: Settings, key, choices=None) -> tuple:
@@ -250,31 +352,8 @@ def table1_rows(fd: FoldData, fold: int, settings: Settings, key, choices=None) 
     """
     cfg = settings
     conditions = cfg.eval.conditions
-    choices = dict(choices or {})
-    k_nat, it_nat = choices.get("M1", (cfg.model.num_states, cfg.train.num_iters))
-    k_c2, it_c2 = choices.get("C2", (cfg.model.c2_num_states, cfg.train.c2_num_iters))
-    it_31 = choices.get("C3-1", (k_nat, cfg.adapt.c31_iters))[1]
-    it_32 = choices.get("C3-2", (k_nat, cfg.adapt.c32_iters))[1]
     rng = np.random.default_rng([cfg.eval.seed, fold])
-    key_nat, key_c2 = jax.random.split(key)
-    models = {}
-    need_nat = {"M1", "C1", "C3-1", "C3-2"} & set(conditions)
-    if need_nat:
-        natural = train_natural(key_nat, fd.train_natural, fd.train_head, k_nat, it_nat, cfg)
-        models["M1"] = models["C1"] = (natural[-1], k_nat, it_nat)
-    if "C2" in conditions:
-        c2 = train_natural(key_c2, fd.train_synthetic, fd.train_synthetic_head, k_c2, it_c2, cfg)
-        models["C2"] = (c2[-1], k_c2, it_c2)
-    if "C3-1" in conditions:
-        h = adapt_history(
-            models["M1"][0], fd.train_synthetic, fd.train_synthetic_head, it_31, False, cfg
-        )
-        models["C3-1"] = (h[-1], k_nat, it_31)
-    if "C3-2" in conditions:
-        h = adapt_history(
-            models["M1"][0], fd.train_synthetic, fd.train_synthetic_head, it_32, True, cfg
-        )
-        models["C3-2"] = (h[-1], k_nat, it_32)
+    models = train_conditions(fd, conditions, cfg, key, choices)
     ref = reference(fd, rng)
     rows, examples = [], {}
     # Models of one size tested on the same speech are synthesized together.
@@ -284,16 +363,14 @@ def table1_rows(fd: FoldData, fold: int, settings: Settings, key, choices=None) 
         groups.setdefault((kind, models[condition][1]), []).append(condition)
     synths = {}
     for group in groups.values():
-        speech = _tests(fd, group[0])[0]
-        for c, out in zip(
-            group, synthesize_many([models[c][0] for c in group], speech, cfg), strict=True
-        ):
-            synths[c] = out
+        speech, *_, packed, _ = _tests(fd, group[0], cfg)
+        out = synthesize_many([models[c][0] for c in group], speech, cfg, packed=packed)
+        synths.update(zip(group, out, strict=True))
     for condition in conditions:
         _, k, it = models[condition]
-        speech, head, ids, voices = _tests(fd, condition)
+        speech, head, ids, voices, _, scorer = _tests(fd, condition, cfg)
         synth = synths[condition]
-        values, per = evaluate(synth, speech, head, rng, cfg)
+        values, per = scorer(synth, rng)
         values.update(ref)
         rows += _rows(condition, fold, k, it, values, "test")
         rows += _utterance_rows(condition, fold, k, it, per, ids, voices)
@@ -310,18 +387,22 @@ def grid_rows(
     num_states: int,
     parts: Sequence[str] = ("natural", "synthetic", "adapt"),
     split: str = "validation",
-) -> list[dict]:
+    executor=None,
+):
     """One state count of the Figure 2 grid: metrics after every iteration 1..N.
 
     ``natural``: a jDBN trained on natural speech, scored as M1 (natural validation speech)
     and C1 (synthetic); ``synthetic``: trained on the parallel corpus, scored as C2;
     ``adapt``: the natural model after ``train.num_iters`` EM iterations MAP-adapted, scored
     as C3-1 and C3-2 after every adaptation iteration 1..``adapt.grid_iters``.
+
+    Returns the rows; with an ``executor`` (``concurrent.futures``), a future of them: the
+    models are trained and their motion synthesized here, the (numpy) scoring runs in the
+    executor, so it overlaps the next state count's training.
     """
     cfg = settings
     rng = np.random.default_rng([cfg.eval.seed, fold + 1, num_states])
     key_nat, key_c2 = jax.random.split(key)
-    rows = []
     iters = cfg.train.grid_iters
     jobs = []
     natural = None
@@ -329,41 +410,39 @@ def grid_rows(
     parts = [p for p in parts if p != "synthetic" or "C2" in wanted]
     parts = [p for p in parts if p != "adapt" or {"C3-1", "C3-2"} & wanted]
     if "natural" in parts or "adapt" in parts:
-        natural = train_natural(
-            key_nat,
-            fd.train_natural,
-            fd.train_head,
-            num_states,
-            max(iters, cfg.train.num_iters),
-            cfg,
-        )
+        natural = _train(key_nat, fd, _NATURAL, num_states, max(iters, cfg.train.num_iters), cfg)
     if "natural" in parts:
         for condition in ("M1", "C1"):
             if condition in wanted:
                 jobs += [(condition, i + 1, natural[i]) for i in range(iters)]
     if "synthetic" in parts:
-        c2 = train_natural(
-            key_c2, fd.train_synthetic, fd.train_synthetic_head, num_states, iters, cfg
-        )
+        c2 = _train(key_c2, fd, _SYNTHETIC, num_states, iters, cfg)
         jobs += [("C2", i + 1, c2[i]) for i in range(iters)]
     if "adapt" in parts:
         prior = natural[cfg.train.num_iters - 1]
         for condition, covs in (("C3-1", False), ("C3-2", True)):
             if condition not in wanted:
                 continue
-            h = adapt_history(
-                prior, fd.train_synthetic, fd.train_synthetic_head, cfg.adapt.grid_iters, covs, cfg
-            )
+            h = _adapt(prior, fd, cfg.adapt.grid_iters, covs, cfg)
             jobs += [(condition, i + 1, h[i]) for i in range(len(h))]
     groups: dict[str, list] = {}
     for condition, iteration, params in jobs:
         groups.setdefault(condition, []).append((iteration, params))
+    scored = []
     for condition, items in tqdm(
         groups.items(), desc=f"grid K={num_states}", disable=not cfg.progress, leave=False
     ):
-        speech, head, _, _ = _tests(fd, condition)
-        synths = synthesize_many([p for _, p in items], speech, cfg)
-        for (iteration, _), synth in zip(items, synths, strict=True):
-            values, _ = evaluate(synth, speech, head, rng, cfg, with_baselines=False)
+        speech, _, _, _, packed, scorer = _tests(fd, condition, cfg)
+        synths = synthesize_many([p for _, p in items], speech, cfg, packed=packed)
+        scored += [
+            (condition, i, synth, scorer) for (i, _), synth in zip(items, synths, strict=True)
+        ]
+
+    def score():
+        rows = []
+        for condition, iteration, synth, scorer in scored:
+            values, _ = scorer(synth, rng, with_baselines=False)
             rows += _rows(condition, fold, num_states, iteration, values, split)
-    return rows
+        return rows
+
+    return score() if executor is None else executor.submit(score)

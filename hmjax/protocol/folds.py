@@ -14,10 +14,12 @@ uses the voice statistics of the training part.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
 
 import numpy as np
 
+from hmjax.batching import bucket
 from hmjax.protocol.data import NEUTRAL, FeatureSet
 
 __all__ = ["FoldData", "make_folds", "prepare_fold", "validation_split"]
@@ -97,6 +99,41 @@ class FoldData:
     test_synthetic_ids: list[str]
     test_synthetic_voices: list[str]
     normalisers: dict
+    lane_length: int | None = None
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def cached(self, key, make):
+        """``make()``, computed once per fold and ``key`` (packed batches, metric
+        references) and kept with the fold."""
+        if key not in self._cache:
+            self._cache[key] = make()
+        return self._cache[key]
+
+    def packed(self, speech: str, head: str | None = None) -> Packed:
+        """The sequences of attribute ``speech`` (with ``head``) packed once per fold and
+        kept: every state count of the grid and every condition reuses the same batch
+        (and, for training, its quadratic features). Lanes are ``lane_length`` long."""
+
+        def make():
+            from hmjax.batching import pack
+            from hmjax.emissions import featurize
+
+            batch, layout = pack(
+                getattr(self, speech),
+                None if head is None else getattr(self, head),
+                lane_length=self.lane_length,
+            )
+            return Packed(batch, layout, None if head is None else featurize(batch))
+
+        return self.cached(("packed", speech, head), make)
+
+
+class Packed(NamedTuple):
+    """A packed data set: the batch, where each sequence sits, and the EM features."""
+
+    batch: Any
+    layout: Any
+    features: Any
 
 
 def _synthetic_items(fs: FeatureSet, index: Sequence[int]):
@@ -146,4 +183,6 @@ def prepare_fold(fs: FeatureSet, train: Sequence[int], test: Sequence[int]) -> F
         test_synthetic_ids=[fs.ids[i] for i, _, _ in syn_test],
         test_synthetic_voices=[v for _, v, _ in syn_test],
         normalisers={"natural": natural.to_dict(), "synthetic": synthetic.to_dict()},
+        # One lane length for every part of every fold: fewer shapes to compile.
+        lane_length=bucket(max(32, max(len(x) for x in fs.natural)), 3),
     )

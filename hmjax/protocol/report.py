@@ -223,10 +223,7 @@ def figure2(
 ) -> Path:
     """Figure 2: metrics over states x iterations for the natural (M1) and C2 grids, and
     the adaptation iterations of C3-1/C3-2; the paper's (or selected) cell framed."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: no global backend switch
     from matplotlib.patches import Rectangle
 
     rows = rows[rows.level == "fold"] if "level" in rows else rows
@@ -234,7 +231,8 @@ def figure2(
     families = [c for c in ("M1", "C2") if c in set(rows.condition)]
     adapt = [c for c in ("C3-1", "C3-2") if c in set(rows.condition)]
     nrows = len(families) + (1 if adapt else 0)
-    fig, axes = plt.subplots(nrows, 3, figsize=(15, 3.6 * nrows + 0.8), squeeze=False)
+    fig = Figure(figsize=(15, 3.6 * nrows + 0.8))
+    axes = fig.subplots(nrows, 3, squeeze=False)
     for r, condition in enumerate(families):
         sub = rows[rows.condition == condition]
         for col, (metric, title, cmap) in enumerate(_PANELS):
@@ -322,7 +320,6 @@ def figure2(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
@@ -330,16 +327,12 @@ def trajectory_figure(
     examples: Mapping[str, Sequence], path: str | Path, *, corpus: str = "", fps: float = 120.0
 ) -> Path:
     """Original vs synthesized head angles of one example utterance per condition."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: no global backend switch
 
     conditions = [c for c in ORDER if c in examples and examples[c]]
     angles = ("pitch", "yaw", "roll")
-    fig, axes = plt.subplots(
-        len(conditions), 3, figsize=(14, 2.3 * len(conditions) + 0.8), squeeze=False, sharex="row"
-    )
+    fig = Figure(figsize=(14, 2.3 * len(conditions) + 0.8))
+    axes = fig.subplots(len(conditions), 3, squeeze=False, sharex="row")
     for r, c in enumerate(conditions):
         utt, voice, original, synth = examples[c][0]
         t = np.arange(len(original)) / fps
@@ -359,5 +352,4 @@ def trajectory_figure(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path

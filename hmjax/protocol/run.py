@@ -19,6 +19,7 @@ import hashlib
 import json
 import time
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -241,16 +242,34 @@ def run_grid(job: Job, fs: FeatureSet, states=None, *, fold: int | None = None) 
     chash = job.config_hash(drop=("model.num_states",))
     states = list(states if states is not None else job.model.grid_states)
     failures: list = []
-    for k in tqdm(states, desc="grid (states)", disable=not job.launcher.progress):
+    pending: list = []  # (name, future rows): scoring overlaps the next K's training
+
+    def finish():
+        name, rows = pending.pop(0)
+        _unit(
+            job, name, lambda: _write(job, rows.result(), fs.corpus, "grid", name, chash), failures
+        )
+
+    with ThreadPoolExecutor(1) as executor:
+        for k in tqdm(states, desc="grid (states)", disable=not job.launcher.progress):
+            tick = time.perf_counter()
+            name = f"grid-{split}{'' if fold is None else fold}-K{k}-{chash}"
+
+            def unit(k=k):
+                key = jax.random.key(job.train.seed + 1000 * k)
+                return grid_rows(
+                    fd, fold_label, job.settings, key, k, split=split, executor=executor
+                )
+
+            rows = _unit(job, name, unit, failures)
+            if rows is not None:
+                pending.append((name, rows))
+            while len(pending) > 1:
+                finish()
+            job.timed("grid: train + score", tick)
         tick = time.perf_counter()
-        name = f"grid-{split}{'' if fold is None else fold}-K{k}-{chash}"
-
-        def unit(k=k, name=name):
-            key = jax.random.key(job.train.seed + 1000 * k)
-            rows = grid_rows(fd, fold_label, job.settings, key, k, split=split)
-            return _write(job, rows, fs.corpus, "grid", name, chash)
-
-        _unit(job, name, unit, failures)
+        while pending:
+            finish()
         job.timed("grid: train + score", tick)
     return failures
 

@@ -1,0 +1,47 @@
+"""See and hear head motion: BVH files, head videos with the speech, side by side.
+
+::
+
+    from hmjax.render import render_video, write_bvh, read_bvh
+
+    write_bvh("take.bvh", angles)                      # (T, 3) degrees, 120 fps
+    motion = read_bvh("take.bvh")                      # HeadMotion(angles, fps, ...)
+    render_video("take.mp4", angles, audio_path="take.wav")              # one head
+    render_video("cmp.mp4", [a1, a2, a3], audio_path="take.wav",
+                 labels=["C1", "C2", "C3-1"])                             # side by side
+    render_clips("clips/", {"C1": a1, "C3-1": a3}, audio_path="take.wav")  # one file each
+
+Names are imported on first use (the BVH reader is used by corpus loading, which should
+not pay for the renderer).
+"""
+
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "BVH_CHANNEL_ORDERS": "hmjax.render.bvh",
+    "read_bvh": "hmjax.render.bvh",
+    "write_bvh": "hmjax.render.bvh",
+    "HeadMesh": "hmjax.render.head",
+    "head_mesh": "hmjax.render.head",
+    "RenderError": "hmjax.render.video",
+    "ffmpeg_exe": "hmjax.render.video",
+    "render_clips": "hmjax.render.video",
+    "render_frames": "hmjax.render.video",
+    "render_video": "hmjax.render.video",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'hmjax.render' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + __all__)
