@@ -111,3 +111,23 @@ def hmmlearn_model(params, with_head=True):
     model.means_ = means
     model.covars_ = covs
     return model
+
+
+def elementary_rotation(axis: str, deg) -> np.ndarray:
+    """(N, 3, 3) rotations about one axis (``X``, ``Y``, ``Z``), written out by hand."""
+    a = np.deg2rad(np.asarray(deg, dtype=np.float64))
+    c, s, one, zero = np.cos(a), np.sin(a), np.ones_like(a), np.zeros_like(a)
+    rows = {
+        "X": [[one, zero, zero], [zero, c, -s], [zero, s, c]],
+        "Y": [[c, zero, s], [zero, one, zero], [-s, zero, c]],
+        "Z": [[c, -s, zero], [s, c, zero], [zero, zero, one]],
+    }[axis]
+    return np.moveaxis(np.array(rows), [0, 1], [1, 2])
+
+
+def pitch_yaw_roll(r: np.ndarray) -> np.ndarray:
+    """(N, 3) degrees: the documented decomposition of R = Rz(roll) Ry(yaw) Rx(pitch)."""
+    pitch = np.arctan2(r[:, 2, 1], r[:, 2, 2])
+    yaw = np.arctan2(-r[:, 2, 0], np.hypot(r[:, 0, 0], r[:, 1, 0]))
+    roll = np.arctan2(r[:, 1, 0], r[:, 0, 0])
+    return np.rad2deg(np.stack([pitch, yaw, roll], axis=1))

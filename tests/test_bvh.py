@@ -8,30 +8,11 @@ import numpy as np
 import pytest
 from corpus_fixtures import harmonic, write_wav
 from corpus_fixtures import write_bvh as write_fixture_bvh
+from reference import elementary_rotation, pitch_yaw_roll
 from scipy.spatial.transform import Rotation
 
 from hmjax.features import BadInputError
 from hmjax.render.bvh import BVH_CHANNEL_ORDERS, read_bvh, write_bvh
-
-
-def _elementary(axis: str, deg: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) rotation about one axis, written out by hand (no scipy)."""
-    a = np.deg2rad(np.asarray(deg, dtype=np.float64))
-    c, s, one, zero = np.cos(a), np.sin(a), np.ones_like(a), np.zeros_like(a)
-    rows = {
-        "X": [[one, zero, zero], [zero, c, -s], [zero, s, c]],
-        "Y": [[c, zero, s], [zero, one, zero], [-s, zero, c]],
-        "Z": [[c, -s, zero], [s, c, zero], [zero, zero, one]],
-    }[axis]
-    return np.moveaxis(np.array(rows), [0, 1], [1, 2])
-
-
-def _pitch_yaw_roll(r: np.ndarray) -> np.ndarray:
-    """The documented decomposition of R = Rz(roll) Ry(yaw) Rx(pitch), by hand."""
-    pitch = np.arctan2(r[:, 2, 1], r[:, 2, 2])
-    yaw = -np.arcsin(np.clip(r[:, 2, 0], -1, 1))
-    roll = np.arctan2(r[:, 1, 0], r[:, 0, 0])
-    return np.rad2deg(np.stack([pitch, yaw, roll], axis=1))
 
 
 def _head_angles(n: int, seed: int = 0) -> np.ndarray:
@@ -63,8 +44,8 @@ def test_independent_parser_reads_the_same_rotation(tmp_path):
     values = np.array(mocap.frames_joint_channels("Head", channels))
     r = np.eye(3)
     for k, name in enumerate(channels):
-        r = r @ _elementary(name[0], values[:, k])
-    error = np.abs(_pitch_yaw_roll(r) - angles).max()
+        r = r @ elementary_rotation(name[0], values[:, k])
+    error = np.abs(pitch_yaw_roll(r) - angles).max()
     assert error < 0.01, f"round trip through the bvh package: max error {error:.2e} deg"
     neck = np.array(mocap.frames_joint_channels("Neck", mocap.joint_channels("Neck")))
     np.testing.assert_array_equal(neck, 0.0)
@@ -94,7 +75,7 @@ def test_other_channel_orders_are_read_as_the_same_rotation(tmp_path, orders):
     for order, e in zip(orders, euler, strict=True):
         expected = expected * Rotation.from_euler(order, e, degrees=True)  # intrinsic
         for k, axis in enumerate(order):
-            by_hand = by_hand @ _elementary(axis, e[:, k])
+            by_hand = by_hand @ elementary_rotation(axis, e[:, k])
     got = Rotation.from_euler("ZYX", motion.angles[:, [2, 1, 0]], degrees=True).as_matrix()
     np.testing.assert_allclose(got, expected.as_matrix(), atol=1e-9)
     np.testing.assert_allclose(got, by_hand, atol=1e-9)

@@ -7,11 +7,12 @@ import itertools
 import numpy as np
 import pytest
 from corpus_fixtures import head_curves, write_bvh, write_headpose_csv, write_mocap_head
+from reference import elementary_rotation, pitch_yaw_roll
 
 from hmjax.features import BadInputError, fill_gaps, read_bvh, read_headpose_csv, read_iemocap_head
 
 
-def test_iemocap_columns_reordered_to_pitch_yaw_roll(tmp_path):
+def test_iemocap_columns_reordered_topitch_yaw_roll(tmp_path):
     angles = head_curves(240)
     path = write_mocap_head(tmp_path / "u.txt", angles)
     head = read_iemocap_head(path)
@@ -98,26 +99,6 @@ def test_csv_errors(tmp_path):
         read_headpose_csv(path)
 
 
-def _rot(axis: str, deg: np.ndarray) -> np.ndarray:
-    """Elementary rotation matrices (N, 3, 3), independent of scipy."""
-    a = np.deg2rad(deg)
-    c, s = np.cos(a), np.sin(a)
-    one, zero = np.ones_like(a), np.zeros_like(a)
-    rows = {
-        "X": [[one, zero, zero], [zero, c, -s], [zero, s, c]],
-        "Y": [[c, zero, s], [zero, one, zero], [-s, zero, c]],
-        "Z": [[c, -s, zero], [s, c, zero], [zero, zero, one]],
-    }[axis]
-    return np.moveaxis(np.array(rows), [0, 1], [1, 2])
-
-
-def _pitch_yaw_roll(r: np.ndarray) -> np.ndarray:
-    pitch = np.arctan2(r[:, 2, 1], r[:, 2, 2])
-    yaw = np.arctan2(-r[:, 2, 0], np.hypot(r[:, 0, 0], r[:, 1, 0]))
-    roll = np.arctan2(r[:, 1, 0], r[:, 0, 0])
-    return np.rad2deg(np.stack([pitch, yaw, roll], axis=1))
-
-
 @pytest.mark.parametrize("order", ["".join(p) for p in itertools.permutations("XYZ")])
 def test_bvh_any_channel_order(tmp_path, order):
     rng = np.random.default_rng(0)
@@ -128,8 +109,10 @@ def test_bvh_any_channel_order(tmp_path, order):
     data = np.concatenate([root, euler], axis=1)
     path = write_bvh(tmp_path / "a.bvh", {"Head": channels}, data, frame_time=1 / 120)
     head = read_bvh(path, joint="Head")
-    r = _rot(order[0], euler[:, 0]) @ _rot(order[1], euler[:, 1]) @ _rot(order[2], euler[:, 2])
-    np.testing.assert_allclose(head.angles, _pitch_yaw_roll(r), atol=1e-6)
+    r = np.eye(3)
+    for k in range(3):
+        r = r @ elementary_rotation(order[k], euler[:, k])
+    np.testing.assert_allclose(head.angles, pitch_yaw_roll(r), atol=1e-6)
 
 
 def test_bvh_single_axis_chain_and_resampling(tmp_path):
