@@ -60,7 +60,15 @@ import jax
 import jax.numpy as jnp
 
 from hmjax.batching import Batch, check_dims, check_sequences, pack, replicate
-from hmjax.em import FitInfo, SuffStats, _sharded_e_step, covariance_floor, e_step, iterate
+from hmjax.em import (
+    FitInfo,
+    SuffStats,
+    _sharded_e_step,
+    check_num_iters,
+    covariance_floor,
+    e_step,
+    iterate,
+)
 from hmjax.emissions import Features, featurize
 from hmjax.params import JDBNParams, check_params
 
@@ -226,8 +234,7 @@ def adapt_batch(
 
     ``features``: ``featurize(batch)``, when the caller keeps it for several runs.
     """
-    if num_iters < 1:
-        raise ValueError(f"num_iters must be >= 1, got {num_iters}")
+    check_num_iters(num_iters)
     dtype = batch.speech.dtype
     params = replicate(JDBNParams(*(jnp.asarray(p, dtype) for p in params)))
     prior = GaussianPrior.from_params(params) if prior is None else prior

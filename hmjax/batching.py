@@ -51,21 +51,48 @@ class Layout(NamedTuple):
     lane_length: int
 
 
+def magnitude_limit(dtype=None) -> float:
+    """The largest feature magnitude whose square the working ``dtype`` can hold.
+
+    Gaussian log-densities and EM statistics are built from squared features
+    (:func:`hmjax.emissions.quadratic_features`), so a value beyond this limit (1.8e19 in
+    float32, 1.3e154 in float64) cannot give a finite density in that dtype.
+    """
+    return float(np.sqrt(np.finfo(dtype or default_dtype()).max))
+
+
+def _as_float_array(x, label: str, i: int) -> np.ndarray:
+    try:
+        out = np.asarray(x)
+        if out.dtype.kind == "c":
+            raise TypeError("complex values")
+        return out.astype(np.float64)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{label} sequence {i} is not a real numeric array: {error}") from error
+
+
 def check_sequences(
-    speech: Sequence, head: Sequence | None = None, *, name: str = "speech"
+    speech: Sequence, head: Sequence | None = None, *, name: str = "speech", dtype=None
 ) -> tuple[list[np.ndarray], list[np.ndarray] | None]:
     """Validate a list of ``(T_i, D)`` sequences (and matching head sequences).
 
     Returns them as float64 numpy arrays. Sequences of one frame are valid (they contribute
-    no transitions); empty sequences, non-finite frames, ragged dimensions and speech/head
-    length mismatches raise ``ValueError`` naming the sequence index.
+    no transitions); empty sequences, non-numeric or complex arrays, non-finite frames,
+    values too large for the working ``dtype`` (see :func:`magnitude_limit`; default
+    float32, or float64 with x64), ragged dimensions and speech/head length mismatches
+    raise ``ValueError`` naming the sequence index and frame.
     """
     if isinstance(speech, np.ndarray | jax.Array) and np.ndim(speech) == 2:
         raise ValueError(f"{name} must be a list of (T_i, D) arrays, got one 2-D array")
-    seqs = [np.asarray(s, dtype=np.float64) for s in speech]
+    if isinstance(speech, str | bytes) or not hasattr(speech, "__iter__"):
+        raise ValueError(f"{name} must be a list of (T_i, D) arrays, got {type(speech).__name__}")
+    seqs = [_as_float_array(s, name, i) for i, s in enumerate(speech)]
     if not seqs:
         raise ValueError(f"{name}: no sequences given")
-    heads = None if head is None else [np.asarray(h, dtype=np.float64) for h in head]
+    if head is not None and (isinstance(head, str | bytes) or not hasattr(head, "__iter__")):
+        raise ValueError(f"head must be a list of (T_i, D) arrays, got {type(head).__name__}")
+    heads = None if head is None else [_as_float_array(h, "head", i) for i, h in enumerate(head)]
+    limit = magnitude_limit(dtype)
     if heads is not None and len(heads) != len(seqs):
         raise ValueError(f"{len(seqs)} speech sequences but {len(heads)} head sequences")
     for label, group in ((name, seqs), ("head", heads)):
@@ -86,6 +113,14 @@ def check_sequences(
                 raise ValueError(
                     f"{label} sequence {i} has NaN or inf in {bad.size} frame(s), "
                     f"first at frame {bad[0]}"
+                )
+            big = np.flatnonzero((np.abs(x) >= limit).any(axis=1))
+            if big.size:
+                raise ValueError(
+                    f"{label} sequence {i} has {big.size} frame(s) with values too large for "
+                    f"{np.dtype(dtype or default_dtype()).name} densities (|x| >= {limit:.2g}), "
+                    f"first at frame {big[0]} (max |x| = {np.abs(x[big[0]]).max():.3g}); "
+                    "features are expected to be normalised"
                 )
     if heads is not None:
         for i, (x, h) in enumerate(zip(seqs, heads, strict=True)):

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from hmjax.batching import Batch, Layout, check_dims, check_sequences, pack, sequence_sums, unpack
@@ -64,11 +65,37 @@ def sample_batch(key: jax.Array, params: JDBNParams, batch: Batch) -> jax.Array:
     )
 
 
+@jax.jit
+def _unrepresentable_frames(params: JDBNParams, batch: Batch) -> jax.Array:
+    """True on real frames whose log-density is not finite under any state."""
+    finite = jnp.isfinite(_log_likelihoods(params, batch)).any(-1)
+    return batch.mask & ~finite
+
+
 def prepare(params: JDBNParams, speech: Sequence, head: Sequence | None = None):
-    """Validate sequences against the model and pack them in its dtype."""
-    speech, head = check_sequences(speech, head)
+    """Validate sequences against the model and pack them in its dtype.
+
+    Raises:
+        ValueError: invalid sequences (see :func:`~hmjax.batching.check_sequences`), or a
+            frame so far from every state that its log-density does not fit the model's
+            dtype (it would turn every posterior into NaN); the message names the
+            sequence and the frame.
+    """
+    dtype = np.asarray(params.speech_means).dtype
+    speech, head = check_sequences(speech, head, dtype=dtype)
     check_dims(params, speech, head)
-    return pack(speech, head, dtype=np.asarray(params.speech_means).dtype, validate=False)
+    batch, layout = pack(speech, head, dtype=dtype, validate=False)
+    bad = unpack(_unrepresentable_frames(params, batch), layout)
+    for i, frames in enumerate(bad):
+        if frames.any():
+            t = int(np.flatnonzero(frames)[0])
+            raise ValueError(
+                f"sequence {i}, frame {t}: its log-density under every state is below the "
+                f"smallest {dtype.name} number ({int(frames.sum())} such frame(s)); the frame "
+                f"is too far from the model (max |speech| = {np.abs(speech[i][t]).max():.3g}); "
+                "features are expected to be normalised like the training data"
+            )
+    return batch, layout
 
 
 def log_likelihood(

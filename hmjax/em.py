@@ -255,6 +255,13 @@ def fit_batch(
     """
     if batch.head is None:
         raise ValueError("training needs head motion: the batch has no head sequences")
+    check_num_iters(num_iters)
+    num_frames = int(np.asarray(batch.mask).sum())
+    if params.num_states > num_frames:
+        raise ValueError(
+            f"num_states={params.num_states} exceeds the number of frames ({num_frames}): "
+            "EM needs at least one frame per state"
+        )
     dtype = batch.speech.dtype
     params = replicate(JDBNParams(*(jnp.asarray(p, dtype) for p in params)))
     reg = jnp.asarray(covariance_reg, dtype)
@@ -271,6 +278,16 @@ def fit_batch(
     )
 
 
+def check_num_iters(num_iters) -> None:
+    """Raise ``ValueError`` unless ``num_iters`` is an integer >= 1."""
+    if isinstance(num_iters, bool) or not isinstance(num_iters, int | np.integer) or num_iters < 1:
+        raise ValueError(f"num_iters must be an integer >= 1, got {num_iters!r}")
+
+
+class NumericalError(ValueError, FloatingPointError):
+    """Training diverged to a non-finite value (degenerate data for the working dtype)."""
+
+
 def iterate(step, params, batch: Batch, num_iters: int, *, name, return_history, progress):
     """Run ``params, loglik = step(params)`` ``num_iters`` times and collect a :class:`FitInfo`.
 
@@ -285,7 +302,7 @@ def iterate(step, params, batch: Batch, num_iters: int, *, name, return_history,
     log_likelihoods = np.asarray(jax.device_get(log_likelihoods), np.float64)
     bad = np.flatnonzero(~np.isfinite(log_likelihoods))
     if bad.size:
-        raise FloatingPointError(
+        raise NumericalError(
             f"{name} produced a non-finite log-likelihood at iteration {bad[0]}; the data may "
             "hold near-constant dimensions: raise covariance_reg or use float64"
         )
@@ -313,8 +330,7 @@ def fit(
     Returns:
         The parameters after ``num_iters`` iterations and a :class:`FitInfo`.
     """
-    if num_iters < 1:
-        raise ValueError(f"num_iters must be >= 1, got {num_iters}")
+    check_num_iters(num_iters)
     speech, head = check_sequences(speech, head)
     check_params(params, where="initial parameters")
     check_dims(params, speech, head)

@@ -244,6 +244,10 @@ def init_lbg(
         pseudocount: added to every initial and transition count.
         rel_tol: Lloyd tolerance (see :func:`lbg`).
     """
+    if isinstance(num_states, bool) or not isinstance(num_states, int | np.integer):
+        raise ValueError(f"num_states must be an integer >= 1, got {num_states!r}")
+    if num_states < 1:
+        raise ValueError(f"num_states must be an integer >= 1, got {num_states}")
     speech, head = check_sequences(speech, head)
     lengths = np.array([len(s) for s in speech])
     joint = np.concatenate([np.concatenate(speech), np.concatenate(head)], axis=1)

@@ -17,15 +17,24 @@ from hmjax.study.serve import make_server
 
 
 def write_mp4(path: Path, seconds: float = 1.0, shade: int = 0, fps: int = 30) -> Path:
-    """A real H.264 mp4 (64x48, yuv420p) of ``seconds``, frames brightening from ``shade``."""
+    """A real H.264 mp4 (64x48, yuv420p) of ``seconds``, frames brightening from ``shade``.
+
+    Encoded by the wheel's ffmpeg in a plain exec'd subprocess (``imageio_ffmpeg``'s
+    writer passes a ``preexec_fn``, which forks this JAX process).
+    """
+    import subprocess
+
     import imageio_ffmpeg
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    writer = imageio_ffmpeg.write_frames(str(path), (64, 48), fps=fps, macro_block_size=16)
-    writer.send(None)
-    for i in range(int(round(seconds * fps))):
-        writer.send(np.full((48, 64, 3), (shade + 4 * i) % 256, np.uint8).tobytes())
-    writer.close()
+    frames = b"".join(
+        np.full((48, 64, 3), (shade + 4 * i) % 256, np.uint8).tobytes()
+        for i in range(int(round(seconds * fps)))
+    )
+    command = [imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-y", "-f", "rawvideo"]
+    command += ["-pix_fmt", "rgb24", "-s", "64x48", "-r", str(fps), "-i", "-"]
+    command += ["-c:v", "libx264", "-pix_fmt", "yuv420p", str(path)]
+    subprocess.run(command, input=frames, check=True, capture_output=True)
     return path
 
 
@@ -45,9 +54,10 @@ def tiny_study(root: Path, sources: dict, segments: int = 4):
 
 
 @contextlib.contextmanager
-def serving(study_dir: Path, ratings: Path, per_rater: int, seed: int | None = 0):
-    """A running study server on a free 127.0.0.1 port; shut down on exit."""
-    server = make_server(study_dir, ratings, per_rater, port=0, seed=seed, quiet=True)
+def serving(study_dir: Path, ratings: Path, per_rater: int, seed: int | None = 0, **options):
+    """A running study server on a free 127.0.0.1 port (``options``: more arguments of
+    ``make_server``); shut down on exit."""
+    server = make_server(study_dir, ratings, per_rater, port=0, seed=seed, quiet=True, **options)
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()
     try:
@@ -88,15 +98,11 @@ CHROMIUM_ARGS = [
 def chromium():
     """Debian's Chromium driven by Playwright (never a downloaded browser); skips the test
     with the reason when either is missing."""
-    import shutil
 
     import pytest
+    from optional_tools import need
 
-    exe = shutil.which("chromium")
-    if exe is None:
-        pytest.skip(
-            "no chromium on PATH (Debian: apt-get install chromium; see .ci/system-packages)"
-        )
+    exe = need("chromium")
     sync_api = pytest.importorskip(
         "playwright.sync_api", reason="the playwright package is not installed (dev extra)"
     )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import parselmouth
 import pytest
-from tts_wheels import require_tts_wheels
+from optional_tools import require_tts_wheels
 
 from hmjax.parallel import AlignmentError, align, fill_silence, resample
 from hmjax.parallel.forced import force_align

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import soundfile as sf
-from tts_wheels import require_tts_wheels
+from optional_tools import require_tts_wheels
 
 from hmjax.corpus import load_folder
 from hmjax.parallel.builder import build_parallel_corpus

@@ -11,14 +11,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 import soundfile as sf
+from optional_tools import need
 
 from hmjax.render import RenderError, head_mesh, render_clips, render_frames, render_video
 
 imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg", reason="the dev/render extra ships it")
 FFPROBE = shutil.which("ffprobe")
-needs_ffprobe = pytest.mark.skipif(
-    FFPROBE is None, reason="ffprobe not found (Debian: apt-get install ffmpeg)"
-)
+
+
+@pytest.fixture
+def ffprobe():
+    """ffprobe checks the files (skips without it, fails under CI)."""
+    return need("ffprobe")
+
+
+needs_ffprobe = pytest.mark.usefixtures("ffprobe")
 GREEN = (0.0, 1.0, 0.0)
 
 
@@ -33,11 +40,22 @@ def _ffprobe(path: Path) -> dict:
 
 
 def _decode(path: Path) -> tuple[np.ndarray, dict]:
-    reader = imageio_ffmpeg.read_frames(str(path))
-    meta = next(reader)
-    w, h = meta["size"]
-    frames = np.stack([np.frombuffer(f, np.uint8).reshape(h, w, 3) for f in reader])
-    return frames, meta
+    """RGB frames ``(n, h, w, 3)`` and ``{"size", "fps"}``, decoded by the wheel's ffmpeg.
+
+    A plain exec'd subprocess: ``imageio_ffmpeg.read_frames`` passes a ``preexec_fn``,
+    which runs Python between fork and exec in this JAX-threaded process.
+    """
+    stream = _ffprobe(path)["streams"][0]
+    w, h = int(stream["width"]), int(stream["height"])
+    num, den = (int(x) for x in stream["r_frame_rate"].split("/"))
+    out = subprocess.run(
+        [imageio_ffmpeg.get_ffmpeg_exe(), "-v", "error", "-i", str(path)]
+        + ["-f", "rawvideo", "-pix_fmt", "rgb24", "-"],
+        check=True,
+        capture_output=True,
+    )
+    frames = np.frombuffer(out.stdout, np.uint8).reshape(-1, h, w, 3)
+    return frames, {"size": (w, h), "fps": num / den}
 
 
 def _top_level_boxes(path: Path) -> list[str]:

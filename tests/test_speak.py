@@ -3,19 +3,27 @@
 from __future__ import annotations
 
 import json
+import math
 import os
+import re
 import shutil
+import signal
 import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import soundfile as sf
-from tts_wheels import require_tts_wheels
+from optional_tools import require_tts_wheels
+from reference import random_params
+from test_io import BAD_MODEL_FILES, bad_model_file
 
 require_tts_wheels()
 
 import hmjax  # noqa: E402
+from hmjax import modelcache  # noqa: E402
 from hmjax.cli import main as hmjax_main  # noqa: E402
 from hmjax.features import (  # noqa: E402
     FeatureConfig,
@@ -219,3 +227,241 @@ def test_default_model_is_trained_once_and_cached(tmp_path, monkeypatch):
     again = speak(TEXT, tmp_path / "two", minutes=0.2, video=False, log=messages.append)
     assert messages == [] and again.models == {"C3-1": model}  # C3-1 is the default
     assert model.stat().st_mtime_ns == stamp  # reused, not retrained
+
+
+# --- bad input: checked before any work; no partial output set
+
+
+@pytest.fixture
+def tts_calls(monkeypatch) -> list:
+    """Every TTS call of the test (the real engine still speaks)."""
+    import hmjax.tts
+
+    calls, real = [], hmjax.tts.synthesize
+
+    def recording(*args, **kwargs):
+        calls.append(args)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(hmjax.tts, "synthesize", recording)
+    return calls
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    """Every file under ``folder``, hidden ones included, with its bytes."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_MODEL_FILES))
+def test_cli_says_what_is_wrong_with_a_broken_model_in_one_line(tmp_path, case, tts_calls, capsys):
+    params = hmjax.make_params(*random_params(np.random.default_rng(0), 4, 6, 3))
+    path = bad_model_file(case, tmp_path, params)
+    out = tmp_path / "out"
+    code = hmjax_main(["speak", TEXT, "--model", str(path), "--out", str(out), "--no-video"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith(f"hmjax speak: error: --model {path}: ") and err.count("\n") == 1, err
+    assert re.search(BAD_MODEL_FILES[case][1], err) and "Traceback" not in err
+    assert tts_calls == [] and not out.exists()
+
+
+BAD_OPTIONS = [  # (speak keyword arguments, what the error says)
+    ({"size": 0}, r"size \(--size\) must be even pixels in 16\.\.4096, got 0"),
+    ({"size": -2}, r"size .* got -2"),
+    ({"size": 15}, r"size .* got 15"),
+    ({"size": 481}, r"size .* got 481"),
+    ({"size": 10**6}, r"size .* got 1000000"),
+    ({"size": 480.0}, r"size \(--size\) must be a whole number, got 480\.0"),
+    ({"size": "480"}, r"size \(--size\) must be a whole number, got '480'"),
+    ({"size": True}, r"size \(--size\) must be a whole number, got True"),
+    ({"size": math.nan}, r"size \(--size\) must be a whole number, got nan"),
+    ({"video_fps": 0}, r"video_fps \(--fps\) must be in \(0, 120\] .* got 0"),
+    ({"video_fps": -30.0}, r"video_fps .* got -30"),
+    ({"video_fps": math.nan}, r"video_fps .* got nan"),
+    ({"video_fps": math.inf}, r"video_fps .* got inf"),
+    ({"video_fps": 1e6}, r"video_fps .* got 1000000"),
+    ({"video_fps": "30"}, r"video_fps \(--fps\) must be a number, got '30'"),
+    ({"video_fps": None}, r"video_fps \(--fps\) must be a number, got None"),
+    ({"smooth_hz": -1.0}, r"smooth_hz \(--smooth-hz\) must be 0 \(none\) or in \(0, 60\) Hz"),
+    ({"smooth_hz": math.nan}, r"smooth_hz .* got nan"),
+    ({"smooth_hz": math.inf}, r"smooth_hz .* got inf"),
+    ({"smooth_hz": 60.0}, r"smooth_hz .* got 60"),
+    ({"smooth_hz": 1e9}, r"smooth_hz .* got 1000000000"),
+    ({"smooth_hz": "4"}, r"smooth_hz \(--smooth-hz\) must be a number, got '4'"),
+    ({"minutes": 0.0}, r"minutes \(--minutes\) must be in \(0, 1440\], got 0"),
+    ({"minutes": -5.0}, r"minutes .* got -5"),
+    ({"minutes": math.nan}, r"minutes .* got nan"),
+    ({"minutes": 1e9}, r"minutes .* got 1000000000"),
+    ({"minutes": "5"}, r"minutes \(--minutes\) must be a number, got '5'"),
+    ({"text": 5}, r"text: sentence must be a string, got int"),
+    ({"text": " "}, r"text: empty sentence"),
+    ({"voice": 5}, r"voice must be a name, got 5"),
+    ({"voice": "robot"}, r"unknown voice 'robot'"),
+    ({"models": [], "conditions": "C1"}, r"conditions must be a list, got 'C1'"),
+    ({"models": [], "conditions": ["C9"]}, r"unknown condition\(s\) \['C9'\]"),
+    ({"conditions": ["C1"]}, r"give --model files or --condition names, not both"),
+    ({"models": "model.npz"}, r"models must be a list, got 'model\.npz'"),
+    ({"out_dir": 5}, r"the output folder must be a path, got 5"),
+]
+
+
+@pytest.mark.parametrize("options, message", BAD_OPTIONS, ids=[repr(o) for o, _ in BAD_OPTIONS])
+def test_bad_options_are_refused_before_any_work(
+    tmp_path, female_model, tts_calls, monkeypatch, options, message
+):
+    monkeypatch.setenv("HMJAX_CACHE_DIR", str(tmp_path / "cache"))
+    arguments = {"text": TEXT, "out_dir": tmp_path / "out", "models": [female_model]}
+    arguments.update(options)
+    with pytest.raises(SpeakError, match=message):
+        speak(arguments.pop("text"), arguments.pop("out_dir"), **arguments)
+    assert tts_calls == [] and list(tmp_path.iterdir()) == []  # no out, no cache
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--size", "0"], "size (--size) must be even pixels"),
+        (["--size", "99999"], "size (--size) must be even pixels"),
+        (["--fps", "nan"], "video_fps (--fps) must be in"),
+        (["--fps", "-1"], "video_fps (--fps) must be in"),
+        (["--smooth-hz", "-1"], "smooth_hz (--smooth-hz) must be 0"),
+        (["--smooth-hz", "inf"], "smooth_hz (--smooth-hz) must be 0"),
+        (["--minutes", "0"], "minutes (--minutes) must be in"),
+    ],
+)
+def test_cli_refuses_bad_options_before_any_work(
+    tmp_path, female_model, tts_calls, capsys, flags, message
+):
+    out = tmp_path / "out"
+    argv = ["speak", TEXT, "--model", str(female_model), "--out", str(out), *flags]
+    assert hmjax_main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"hmjax speak: error: {message}") and err.count("\n") == 1
+    assert tts_calls == [] and not out.exists()
+
+
+def test_zero_smoothing_means_raw_output(tmp_path, female_model):
+    result = speak(TEXT, tmp_path, models=[female_model], smooth_hz=0, video=False)
+    with np.load(result.motion["test-C"], allow_pickle=False) as data:
+        angles, meta = data["angles"], json.loads(str(data["metadata"]))
+    assert meta["smooth_hz"] is None
+    params, model_meta = hmjax.load(female_model)
+    from hmjax.features import SpeechNormaliser
+
+    z = SpeechNormaliser.from_dict(model_meta["normalization"]).apply(
+        _features(result.wav), "espeak-en-us+f3"
+    )
+    np.testing.assert_allclose(angles, hmjax.synthesize(params, [z])[0], atol=1e-3)
+
+
+def _earlier_run(out: Path, female_model) -> dict[str, bytes]:
+    """An output folder holding another file and an earlier run's set; its snapshot."""
+    out.mkdir()
+    (out / "notes.txt").write_text("not hmjax's")
+    speak("An earlier sentence, somewhat longer.", out, models=[female_model], video=False)
+    return _files(out)
+
+
+def _fails_after_the_first_files(monkeypatch, name, error):
+    """Make ``hmjax.render.<name>`` raise ``error`` once speech and motion are written."""
+    import hmjax.render
+
+    def failing(path, *args, **kwargs):
+        written = {p.name for p in Path(path).parent.iterdir()}
+        assert {"speech.wav", "head.npz"} <= written  # the run is part-way
+        raise error
+
+    monkeypatch.setattr(hmjax.render, name, failing)
+
+
+def test_a_failure_part_way_leaves_none_of_the_run(tmp_path, female_model, monkeypatch):
+    out = tmp_path / "out"
+    before = _earlier_run(out, female_model)
+    _fails_after_the_first_files(monkeypatch, "write_bvh", OSError("disk full"))
+    with pytest.raises(OSError, match="disk full"):
+        speak(TEXT, out, models=[female_model], video=False)
+    assert _files(out) == before  # the earlier set intact, nothing new, no hidden files
+    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
+
+
+def test_cli_render_failure_leaves_none_of_the_run(tmp_path, female_model, monkeypatch, capsys):
+    out = tmp_path / "out"
+    before = _earlier_run(out, female_model)
+    _fails_after_the_first_files(monkeypatch, "render_video", RenderError("ffmpeg failed"))
+    argv = ["speak", TEXT, "--model", str(female_model), "--out", str(out), "--size", "64"]
+    assert hmjax_main(argv) == 2
+    assert capsys.readouterr().err == "hmjax speak: error: ffmpeg failed\n"
+    assert _files(out) == before
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("first", ["speech.wav", "head.bvh"])
+def test_sigterm_part_way_leaves_no_output(tmp_path, female_model, first):
+    """A real ``hmjax speak`` process, terminated once its first file (or the BVH, while
+    the video renders) exists: it exits 143 and the output folder stays empty."""
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "hmjax.cli", "speak", TEXT, "--model", str(female_model)]
+    process = subprocess.Popen(
+        [*command, "--out", str(out), "--size", "480", "--quiet"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not any(p.name == first for p in out.rglob("*")):
+            assert process.poll() is None, process.communicate()
+            assert time.monotonic() < deadline, "no output appeared"
+            time.sleep(0.005)
+        process.send_signal(signal.SIGTERM)
+        _, err = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    assert process.returncode == 128 + signal.SIGTERM, err
+    assert err.strip().endswith("hmjax speak: terminated by SIGTERM") and "Traceback" not in err
+    assert list(out.iterdir()) == []
+
+
+# --- the cached default model
+
+
+@pytest.mark.parametrize("damage", ["empty", "truncated", "flipped-data-byte", "header-json-list"])
+def test_unreadable_cached_default_model_is_rebuilt(
+    tmp_path, female_model, monkeypatch, capsys, damage
+):
+    """A damaged cached default model is reported and rebuilt; a damaged --model is an
+    error. Training is replaced by copying the test model (the slow test trains for real)."""
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("HMJAX_CACHE_DIR", str(cache))
+    trained = []
+
+    def train(voice, root, *, minutes, seed, progress):
+        trained.append(voice.label)
+        for condition in modelcache.CONDITIONS:
+            path = modelcache.model_path(voice, condition, minutes, seed, Path(root))
+            shutil.copy(female_model, path)
+
+    monkeypatch.setattr(modelcache, "train_voice_models", train)
+    cached = modelcache.model_path(
+        resolve_voice("female"), "C3-1", modelcache.DEFAULT_MINUTES, 0, cache
+    )
+    cached.parent.mkdir(parents=True)
+    BAD_MODEL_FILES[damage][0](female_model, cached)
+    argv = ["speak", TEXT, "--out", str(tmp_path / "out"), "--no-video", "--quiet"]
+    assert hmjax_main(argv) == 0
+    err = capsys.readouterr().err
+    assert re.fullmatch(
+        re.escape(f"hmjax speak: cached model {cached} is unreadable (")
+        + f".*{BAD_MODEL_FILES[damage][1]}.*"
+        + re.escape("); rebuilding\n"),
+        err,
+    ), err
+    assert trained == ["espeak:en-us+f3"]
+    assert (tmp_path / "out" / "head.npz").is_file()
+    hmjax.load(cached)  # readable again
+    assert hmjax_main(argv) == 0 and capsys.readouterr().err == ""
+    assert trained == ["espeak:en-us+f3"]  # reused
+    BAD_MODEL_FILES[damage][0](female_model, cached)
+    with pytest.raises(SpeakError, match=re.escape(f"--model {cached}: ")):
+        speak(TEXT, tmp_path / "o", models=[cached])
+    assert trained == ["espeak:en-us+f3"]  # a given --model is never rebuilt

@@ -21,7 +21,7 @@ from hmjax.study.layout import StudyError, load_study
 CONDITIONS = ["original", "C1", "C2", "C3-1"]
 # ffmpeg and Playwright's driver run as subprocesses (fork + exec at once), which JAX's fork
 # warning cannot tell from a bare fork.
-pytestmark = pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")
+
 TINY = Settings(
     model=ModelConfig(num_states=3, c2_num_states=3),
     train=TrainConfig(num_iters=2, c2_num_iters=2, init_max_frames=None),

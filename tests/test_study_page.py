@@ -9,10 +9,9 @@ import json
 import pytest
 from study_fixtures import chromium, clips, lines, play, request, serving, tiny_study
 
-# Playwright starts its driver with subprocess (fork + exec at once), which JAX's fork
-# warning cannot tell from a bare fork when JAX was imported by an earlier test.
-FORK_EXEC = "ignore:os.fork:RuntimeWarning"
-pytestmark = [pytest.mark.slow, pytest.mark.filterwarnings(FORK_EXEC)]
+from hmjax.study.serve import read_assignments
+
+pytestmark = pytest.mark.slow
 
 CONDITIONS = ("C1", "C2", "C3-1")
 
@@ -43,8 +42,7 @@ def test_page_locks_until_played_then_records_ratings(browser, tmp_path):
         page.click("#start")
         page.wait_for_selector("video[data-video]")
         ids = page.eval_on_selector_all("video[data-video]", "vs => vs.map(v => v.dataset.video)")
-        assignment = json.loads(ratings.with_name(ratings.name + ".assignments.json").read_text())
-        first = assignment["raters"]["tester-1"]["segments"][0]
+        first = read_assignments(ratings)["tester-1"]["segments"][0]
         assert ids == first["order"]  # the server's placement
         assert not any(c in page.content() for c in CONDITIONS)
         assert _locked(page) == [True, True, True]

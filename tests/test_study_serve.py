@@ -3,8 +3,11 @@ assignment, server-side validation, one JSONL line per rating, no interleaving."
 
 from __future__ import annotations
 
+import contextlib
 import json
+import socket
 import threading
+import time
 from collections import Counter
 
 import pytest
@@ -12,12 +15,11 @@ from study_fixtures import clips, lines, request, serving, tiny_study
 
 from hmjax.study.analyze import analyze, read_ratings
 from hmjax.study.layout import StudyError, load_study, write_study
-from hmjax.study.serve import RatingStore
+from hmjax.study.serve import MAX_BODY, ApiError, RatingStore
 
 CONDITIONS = ("C1", "C2", "C3-1")
 # The clips are made by an ffmpeg subprocess (fork + exec at once), which JAX's fork warning
 # (JAX imported by an earlier test) cannot tell from a bare fork.
-pytestmark = pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")
 
 
 @pytest.fixture(scope="module")
@@ -276,3 +278,217 @@ def test_concurrent_submissions_do_not_interleave(study, tmp_path):
     # What the server writes is what the analysis reads.
     result = analyze(read_ratings(ratings))
     assert result.summary.n.tolist() == [16, 16, 16] and result.num_raters == 8
+
+
+# -- malformed requests, stalled clients, the rater cap and the assignment log ---------------
+
+
+def _raw(server, data: bytes):
+    """``(status, JSON body)`` of raw bytes sent to ``server``; ``(None, None)`` when the
+    connection closed without a response."""
+    with socket.create_connection(server.server_address, timeout=5) as s:
+        s.sendall(data)
+        s.shutdown(socket.SHUT_WR)
+        chunks = []
+        with contextlib.suppress(ConnectionResetError):
+            while chunk := s.recv(65536):
+                chunks.append(chunk)
+    head, _, body = b"".join(chunks).partition(b"\r\n\r\n")
+    if not head:
+        return None, None
+    assert b"application/json" in head, head
+    return int(head.split()[1]), json.loads(body)
+
+
+def _post(path: str, body: bytes, length: str | None = None, extra: str = "") -> bytes:
+    length = str(len(body)) if length is None else length
+    head = f"POST {path} HTTP/1.0\r\nContent-Length: {length}\r\n{extra}\r\n"
+    return head.encode("latin-1") + body
+
+
+def _bad_requests():
+    deep = b"[" * 30_000 + b"]" * 30_000
+    many = "".join(f"X-{k}: {k}\r\n" for k in range(150))
+    chunked = b"POST /api/start HTTP/1.1\r\nTransfer-Encoding: chunked\r\n\r\n2\r\n{}\r\n0\r\n\r\n"
+    long_range = b"GET /index.html HTTP/1.0\r\nRange: bytes=" + b"1" * 5000 + b"-\r\n\r\n"
+    twice = _post("/api/start", b"{}", extra="Content-Length: 3\r\n")
+    return [  # (what, raw request, status, part of the message)
+        ("NUL in the path", b"GET /a\x00b HTTP/1.0\r\n\r\n", 400, "control character"),
+        ("%00 in the path", b"GET /videos/%00.mp4 HTTP/1.0\r\n\r\n", 400, "control character"),
+        ("300-char segment", f"GET /{'a' * 300} HTTP/1.0\r\n\r\n".encode(), 400, "255"),
+        ("300-char file", f"GET /videos/{'b' * 300}.mp4 HTTP/1.0\r\n\r\n".encode(), 400, "255"),
+        ("5000-char path", f"GET /{'a/' * 2500} HTTP/1.0\r\n\r\n".encode(), 400, "1024"),
+        ("JSON 30000 deep", _post("/api/start", deep), 400, "nested too deeply"),
+        ("deep in a field", _post("/api/start", b'{"rater": ' + deep + b"}"), 400, "nested"),
+        ("invalid UTF-8", _post("/api/start", b'{"rater": "\xff"}'), 400, "not valid JSON"),
+        ("JSON list", _post("/api/start", b'["a"]'), 400, "JSON object"),
+        ("JSON string", _post("/api/start", b'"a"'), 400, "JSON object"),
+        ("JSON number", _post("/api/start", b"7"), 400, "JSON object"),
+        ("JSON null", _post("/api/start", b"null"), 400, "JSON object"),
+        ("empty body", _post("/api/start", b""), 400, "not valid JSON"),
+        ("huge integer", _post("/api/start", b'{"rater": ' + b"9" * 5000 + b"}"), 400, "JSON"),
+        ("body over MAX_BODY", _post("/api/start", b"", str(MAX_BODY + 1)), 413, "over"),
+        ("no Content-Length", b"POST /api/start HTTP/1.0\r\n\r\n{}", 411, "Content-Length"),
+        ("Content-Length abc", _post("/api/start", b"{}", "abc"), 400, "Content-Length"),
+        ("Content-Length -5", _post("/api/start", b"{}", "-5"), 400, "Content-Length"),
+        ("Content-Length 1_0", _post("/api/start", b"{}", "1_0"), 400, "Content-Length"),
+        ("Content-Length 9 x 23", _post("/api/start", b"{}", "9" * 23), 413, "over"),
+        ("two Content-Lengths", twice, 400, "Content-Length"),
+        ("body shorter than Content-Length", _post("/api/start", b"{}", "100"), 400, "shorter"),
+        ("chunked body", chunked, 411, "Content-Length"),
+        ("%2e%2e traversal", b"GET /%2e%2e/manifest.json HTTP/1.0\r\n\r\n", 404, "not found"),
+        ("%2f traversal", b"GET /videos%2f..%2f..%2fmanifest.json HTTP/1.0\r\n\r\n", 404, "not"),
+        ("bad %-escape", b"GET /%zz%ff HTTP/1.0\r\n\r\n", 404, "not found"),
+        ("PUT", b"PUT /api/start HTTP/1.0\r\nContent-Length: 2\r\n\r\n{}", 405, "GET, HEAD"),
+        ("DELETE", b"DELETE /index.html HTTP/1.0\r\n\r\n", 405, "not allowed"),
+        ("unknown method", b"FROB / HTTP/1.0\r\n\r\n", 405, "not allowed"),
+        ("150 headers", f"GET / HTTP/1.0\r\n{many}\r\n".encode(), 431, "headers"),
+        ("70 kB header", b"GET / HTTP/1.0\r\nX: " + b"a" * 70_000 + b"\r\n\r\n", 431, "long"),
+        ("70 kB request line", b"GET /" + b"a" * 70_000 + b" HTTP/1.0\r\n\r\n", 414, "long"),
+        ("garbage request line", b"HELLO\r\n\r\n", 400, "request"),
+        ("bad absolute target", b"GET http://[x/ HTTP/1.0\r\n\r\n", 400, "request target"),
+        ("HTTP/2.0", b"GET / HTTP/2.0\r\n\r\n", 505, "version"),
+        ("Range of 5000 digits", long_range, 416, "range"),
+    ]
+
+
+def test_malformed_requests_get_a_json_4xx_and_the_server_goes_on(study, tmp_path):
+    with serving(study.root, tmp_path / "r.jsonl", per_rater=2) as server:
+        outcomes = {}
+        for what, data, _, message in _bad_requests():
+            got, body = _raw(server, data)
+            outcomes[what] = (got, message.lower() in (body or {}).get("error", "").lower())
+            # the next request is served
+            assert request(server.url + "api/start", {"rater": "after"})[0] == 200, what
+        expected = {what: (status, True) for what, _, status, _ in _bad_requests()}
+        assert outcomes == expected
+        # a request that merely closes is no error either
+        socket.create_connection(server.server_address).close()
+        assert request(server.url)[0] == 200
+
+
+def test_an_unexpected_error_is_a_json_500_with_the_traceback_on_stderr(
+    study, tmp_path, monkeypatch, capsys
+):
+    with serving(study.root, tmp_path / "r.jsonl", per_rater=2) as server:
+
+        def broken(body):
+            raise RuntimeError("boom")
+
+        monkeypatch.setattr(server.store, "start", broken)
+        status, body, _ = request(server.url + "api/start", {"rater": "a"})
+        assert status == 500 and "internal error" in body["error"] and "boom" not in body["error"]
+        assert request(server.url)[0] == 200
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "RuntimeError: boom" in err
+
+
+def test_a_stalled_client_gets_408_and_does_not_hold_the_server(study, tmp_path):
+    with serving(study.root, tmp_path / "r.jsonl", per_rater=2, timeout=0.5) as server:
+        assert server.request_timeout == 0.5
+        tick = time.monotonic()
+        stalled = [socket.create_connection(server.server_address) for _ in range(3)]
+        stalled[0].sendall(_post("/api/start", b'{"rater"', "1000"))  # 8 of 1000 bytes
+        stalled[1].sendall(b"POST /api/start HTTP/1.0\r\nContent-")  # headers unfinished
+        # stalled[2] sends nothing at all
+        assert request(server.url + "api/start", {"rater": "meanwhile"})[0] == 200
+        answers = []
+        for s in stalled:
+            s.settimeout(5)
+            with s, contextlib.suppress(ConnectionResetError):
+                answers.append(b"".join(iter(lambda s=s: s.recv(65536), b"")))
+        assert time.monotonic() - tick < 4  # each was closed, well before the client gave up
+        assert answers[0].startswith(b"HTTP/1.0 408") and b"timed out" in answers[0]
+        assert answers[1].startswith(b"HTTP/1.0 408")
+        assert answers[2] == b""  # no request at all: closed without a response
+        # A body trickled one byte at a time also ends at the deadline.
+        with socket.create_connection(server.server_address, timeout=5) as s:
+            s.sendall(_post("/api/start", b"", "1000"))
+            tick = time.monotonic()
+            with contextlib.suppress(OSError):
+                for _ in range(20):
+                    s.sendall(b" ")
+                    time.sleep(0.1)
+            answer = b"".join(iter(lambda: s.recv(65536), b""))
+        assert answer.startswith(b"HTTP/1.0 408") and time.monotonic() - tick < 1.9
+        assert request(server.url)[0] == 200
+
+
+def test_the_number_of_raters_is_capped(study, tmp_path):
+    ratings = tmp_path / "ratings.jsonl"
+    with pytest.raises(StudyError, match="max-raters"):
+        RatingStore(study, ratings, per_rater=2, max_raters=0)
+    with serving(study.root, ratings, per_rater=2, max_raters=2) as server:
+        url = server.url + "api/start"
+        first = request(url, {"rater": "a"})[1]
+        assert request(url, {"rater": ""})[0] == 200
+        for rater in ("b", ""):
+            status, body, _ = request(url, {"rater": rater})
+            assert status == 403 and "full" in body["error"] and "2 raters" in body["error"]
+        assert request(url, {"rater": "a"})[1] == first  # a known rater still comes in
+    # the cap counts the raters of earlier runs
+    store = RatingStore(study, ratings, per_rater=2, max_raters=3)
+    store.start({"rater": "c"})
+    with pytest.raises(ApiError, match="full"):
+        store.start({"rater": "d"})
+
+
+def test_each_start_and_play_appends_one_line_and_survives_a_restart(study, tmp_path):
+    ratings = tmp_path / "ratings.jsonl"
+    log = tmp_path / "ratings.jsonl.assignments.jsonl"
+    store = RatingStore(study, ratings, per_rater=2, seed=0)
+    before = b""
+    for k in range(6):
+        store.start({"rater": f"r{k}"})
+        data = log.read_bytes()
+        assert data.startswith(before) and data.count(b"\n") == k + 1  # one line, no rewrite
+        before = data
+    store.start({"rater": "r2"})  # known rater: nothing written
+    seg = store.start({"rater": "r0"})["segments"][0]
+    video = seg["videos"][0]["video"]
+    for _ in range(2):  # a repeated report is stored once
+        store.played({"rater": "r0", "segment": seg["segment"], "video": video})
+    data = log.read_bytes()
+    assert data.startswith(before) and data.count(b"\n") == 7
+    views = {f"r{k}": store.start({"rater": f"r{k}"}) for k in range(6)}
+    assert views["r0"]["segments"][0]["videos"][0]["played"] is True
+    restarted = RatingStore(study, ratings, per_rater=2, seed=5)
+    assert {r: restarted.start({"rater": r}) for r in views} == views
+    assert restarted.counts() == store.counts()
+    assert log.read_bytes() == data
+
+
+def test_a_corrupt_assignment_line_is_named(study, tmp_path):
+    ratings = tmp_path / "ratings.jsonl"
+    store = RatingStore(study, ratings, per_rater=2, seed=0)
+    store.start({"rater": "a"})
+    log = tmp_path / "ratings.jsonl.assignments.jsonl"
+    good = log.read_text()
+    for bad in ("not json", '{"event": "assign", "rater": "b"}', "[1]",
+                '{"event": "played", "rater": "nobody", "segment": "seg01", "video": "x"}',
+                good.rstrip("\n")[:-5]):  # fmt: skip
+        log.write_text(good + bad + "\n")
+        with pytest.raises(StudyError, match=r"assignments\.jsonl, line 2"):
+            RatingStore(study, ratings, per_rater=2)
+
+
+def test_an_old_assignments_json_is_still_read(study, tmp_path):
+    ratings = tmp_path / "ratings.jsonl"
+    segments = [{"segment": s.id, "order": [v.id for v in s.videos]} for s in study.segments[:2]]
+    played = {segments[0]["segment"]: {segments[0]["order"][0]: "2024-01-01T00:00:00.000+00:00"}}
+    old = {"raters": {"old": {"created": "2024-01-01", "segments": segments, "played": played}}}
+    legacy = tmp_path / "ratings.jsonl.assignments.json"
+    legacy.write_text(json.dumps(old))
+    store = RatingStore(study, ratings, per_rater=2, seed=0)
+    view = store.start({"rater": "old"})
+    assert [s["segment"] for s in view["segments"]] == [s.id for s in study.segments[:2]]
+    assert [v["played"] for v in view["segments"][0]["videos"]] == [True, False, False]
+    store.start({"rater": "new"})  # balanced against the old raters too
+    new = {item["segment"] for item in store.assignments["new"]["segments"]}
+    assert new <= {s.id for s in study.segments[2:]}
+    assert json.loads(legacy.read_text()) == old  # never rewritten
+    restarted = RatingStore(study, ratings, per_rater=2, seed=1)
+    assert restarted.start({"rater": "old"}) == view
+    legacy.write_text("{broken")
+    with pytest.raises(StudyError, match="assignments.json"):
+        RatingStore(study, ratings, per_rater=2)

@@ -6,13 +6,12 @@ engine is a failure, since `.ci/system-packages` installs them.
 
 from __future__ import annotations
 
-import os
 import socket
 
 import numpy as np
 import parselmouth
 import pytest
-from tts_wheels import require_tts_wheels
+from optional_tools import missing, require_tts_wheels
 
 from hmjax.parallel.forced import force_align
 from hmjax.parallel.psola import AlignmentError
@@ -27,15 +26,6 @@ SENTENCES = [
     "I really don't know what you mean by that.",
     "She sold the old house near the river last summer.",
 ]
-
-
-def require(reason: str | None) -> None:
-    """Skip when a tool is missing, except in CI, which must have it."""
-    if reason is None:
-        return
-    if os.environ.get("CI"):
-        pytest.fail(f"CI must provide this engine: {reason} (see .ci/system-packages)")
-    pytest.skip(reason)
 
 
 def speech_span(waveform: np.ndarray, sr: int) -> tuple[float, float]:
@@ -120,7 +110,7 @@ def test_espeak_agrees_with_pocketsphinx():
 
 @pytest.mark.parametrize("voice", ["kal_diphone", "cmu_us_slt_arctic_hts"])
 def test_festival_batch_timings(voice):
-    require(festival.available())
+    missing(festival.available())
     results = synthesize_many(SENTENCES, voice, backend="festival")
     for text, result in zip(SENTENCES, results, strict=True):
         assert not isinstance(result, Exception), result
@@ -133,7 +123,7 @@ def test_festival_batch_timings(voice):
 
 
 def test_festival_quotes_punctuation_and_segmentless_words():
-    require(festival.available())
+    missing(festival.available())
     text = 'He said "John\'s back\\slash" - twice!'
     waveform, sr, words = synthesize(text, "male", backend="festival")
     assert [w for w, _, _ in words] == ["He", "said", "John's", "back\\slash", "twice"]
@@ -141,7 +131,7 @@ def test_festival_quotes_punctuation_and_segmentless_words():
 
 
 def test_festival_batch_reports_bad_sentence_and_keeps_others():
-    require(festival.available())
+    missing(festival.available())
     results = synthesize_many([SENTENCES[0], "?!", SENTENCES[1]], backend="festival")
     assert isinstance(results[1], TTSError) and "only punctuation" in str(results[1])
     assert not isinstance(results[0], Exception) and not isinstance(results[2], Exception)
@@ -158,7 +148,7 @@ def _free_port() -> int:
 
 @pytest.fixture(scope="module")
 def mary_url():
-    require(marytts.server_available())
+    missing(marytts.server_available())
     port = _free_port()
     proc = marytts.start_server(port=port)
     try:
@@ -205,13 +195,40 @@ def test_marytts_maryxml_pauses_are_summed():
 # --- bad input ------------------------------------------------------------------------
 
 
+def _hide_tools(monkeypatch, tmp_path):
+    """An empty PATH: festival and java are missing, whatever this machine has."""
+    monkeypatch.setenv("PATH", str(tmp_path))
+
+
+@pytest.mark.parametrize("hidden", [False, True], ids=["tools-as-here", "tools-hidden"])
 @pytest.mark.parametrize("backend", ["espeak", "festival", "marytts"])
-def test_empty_and_punctuation_only_sentences(backend):
+def test_empty_and_punctuation_only_sentences(backend, hidden, monkeypatch, tmp_path):
+    """A bad sentence is the caller's error, reported before any engine is looked for."""
+    if hidden:
+        _hide_tools(monkeypatch, tmp_path)
     options = {"base_url": "http://127.0.0.1:9"} if backend == "marytts" else {}
     with pytest.raises(TTSError, match="empty sentence"):
         synthesize("   ", backend=backend, **options)
     with pytest.raises(TTSError, match=r"'\?! \.\.\.' has no words \(only punctuation\)"):
         synthesize("?! ...", backend=backend, **options)
+    results = synthesize_many(["", "?!"], backend=backend, **options)
+    assert [type(r) for r in results] == [TTSError, TTSError]
+
+
+def test_missing_engine_is_reported_after_the_sentence_checks(monkeypatch, tmp_path):
+    _hide_tools(monkeypatch, tmp_path)
+    assert "apt-get install festival" in festival.available()
+    assert "apt-get install default-jre-headless" in marytts.server_available()
+    with pytest.raises(TTSError, match="festival is not installed .*apt-get install festival"):
+        synthesize("Hello there.", backend="festival")
+    with pytest.raises(TTSError, match="festival is not installed"):
+        synthesize_many(["Hello there.", "?!"], backend="festival")
+    with pytest.raises(TTSError, match="festival: unknown voice 'robot'"):  # caller's error first
+        synthesize("Hello there.", "robot", backend="festival")
+    with pytest.raises(TTSError, match="java is not installed"):
+        marytts.start_server()
+    with pytest.raises(TTSError, match="unreachable|refused|127.0.0.1:9"):
+        synthesize("Hello there.", backend="marytts", base_url="http://127.0.0.1:9")
 
 
 def test_unknown_backend_voice_option():

@@ -373,71 +373,6 @@ def _write_head_csv(path: Path, angles: np.ndarray) -> None:
                header=header, comments="")  # fmt: skip
 
 
-def _pristine_synthesize(text: str, voice: str, **options) -> tuple[np.ndarray, int, list]:
-    """espeak-ng SSML synthesis in a forked child of a process that never synthesises.
-
-    espeak-ng's output depends on what the process synthesised before (sample counts
-    drift from call to call even with its random seeds reset), so for files that are a
-    function of the seed alone every sentence is spoken from the same pristine engine
-    state: this (spawned, JAX-free) worker only initialises the engine, and a forked
-    child speaks one sentence and sends back JSON plus raw float32 samples (no pickle).
-
-    Raises:
-        TTSError: the child's synthesis failed.
-    """
-    import ctypes
-    import os
-
-    from hmjax.tts import TTSError, espeak
-
-    if "jax" in sys.modules:  # JAX is multithreaded: never fork it
-        import warnings
-
-        warnings.warn(
-            "JAX is loaded in the demo-corpus worker, so espeak-ng runs in-process and its "
-            "audio may depend on the order of sentences (not on the seed alone)",
-            RuntimeWarning,
-            stacklevel=2,
-        )
-        return espeak.synthesize(text, voice, ssml=True, **options)
-    espeak._ENGINE._load()  # initialised here, used only in children
-    read_fd, write_fd = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # child: speak, report, exit without running any parent cleanup
-        status = 0
-        try:
-            os.close(read_fd)
-            lib = espeak._ENGINE.lib
-            if hasattr(lib, "espeak_ng_SetRandSeed"):
-                lib.espeak_ng_SetRandSeed(ctypes.c_long(1))
-            ctypes.CDLL(None).srand(1)
-            try:
-                wave, sr, words = espeak.synthesize(text, voice, ssml=True, **options)
-                header = {"sample_rate": sr, "words": words}
-                samples = np.asarray(wave, "<f4").tobytes()
-            except TTSError as err:
-                header, samples = {"error": str(err)}, b""
-            meta = json.dumps(header).encode()
-            with os.fdopen(write_fd, "wb") as pipe:
-                pipe.write(len(meta).to_bytes(8, "little") + meta + samples)
-        except BaseException:
-            status = 1
-        finally:
-            os._exit(status)
-    os.close(write_fd)
-    with os.fdopen(read_fd, "rb") as pipe:
-        data = pipe.read()
-    _, status = os.waitpid(pid, 0)
-    if status != 0 or len(data) < 8:
-        raise TTSError(f"espeak: synthesis process failed (status {status}) for {text!r}")
-    size = int.from_bytes(data[:8], "little")
-    header = json.loads(data[8 : 8 + size])
-    if "error" in header:
-        raise TTSError(header["error"])
-    words = [(w, float(a), float(b)) for w, a, b in header["words"]]
-    return np.frombuffer(data[8 + size :], "<f4").copy(), int(header["sample_rate"]), words
-
-
 def generate_utterance(job: _Job) -> dict:
     """Worker: synthesise, add noise, measure prosody, simulate and write the head motion.
 
@@ -449,7 +384,7 @@ def generate_utterance(job: _Job) -> dict:
     from hmjax.corpus.grammar import sentence
     from hmjax.features.errors import BadInputError
     from hmjax.features.prosody import frame_count, prosody
-    from hmjax.tts import TTSError
+    from hmjax.tts import TTSError, pristine
 
     rng = np.random.default_rng([job.seed, job.index])
     spk, emo = job.speaker, EMOTIONS[job.emotion]
@@ -460,7 +395,7 @@ def generate_utterance(job: _Job) -> dict:
         phrases = sentence(rng, max(2, int(round(target * words_per_s * 0.5))))
         ssml, text, emphasised, breaks = _ssml(phrases, emo, rng)
         try:
-            wave, sr, words = _pristine_synthesize(
+            wave, sr, words = pristine.synthesize(
                 ssml, spk.voice, pitch=spk.pitch, range=spk.range, rate=spk.rate
             )
         except TTSError as err:
@@ -552,8 +487,8 @@ about human head motion may rest on it. See hmjax_demo_corpus.json for every set
 def _spawned_map(fn, jobs: list, num_workers: int | None, progress: bool):
     """``(index, fn(job))`` from spawned worker processes, always (never this process).
 
-    Workers are fresh interpreters: no JAX (they fork, see `_pristine_synthesize`) and an
-    espeak-ng that has not spoken yet.
+    Workers are fresh interpreters (no JAX); each sentence is spoken by its own fresh
+    espeak-ng process (:mod:`hmjax.tts.pristine`).
     """
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed

@@ -6,8 +6,9 @@ only:
 - ``POST /api/start {"rater": ID}``: the rater's assignment (``ID`` empty: a new id is
   made). A new rater gets ``--per-rater`` segments, those assigned least often so far
   (ties at random), so every segment is rated about equally often; segment order and the
-  placement of the videos on the page are random per rater. Assignments are stored
-  (``RATINGS.assignments.json``) before they are returned, so a reload gets the same ones.
+  placement of the videos on the page are random per rater. At most ``--max-raters``
+  raters take part (then a new rater is refused with 403; a known one still gets their
+  assignment).
 - ``POST /api/played {"rater", "segment", "video"}``: the page reports that a video played
   to its end; the server records the time.
 - ``POST /api/rate {"rater", "segment", "ratings": {video id: 1..5}}``: one rating per
@@ -21,6 +22,22 @@ only:
   written with one ``write`` under a lock (a thread lock and ``flock``), so concurrent
   submissions never interleave.
 
+Assignments and played reports are stored before they are answered, so a reload or a
+restarted server gets the same ones, in the append-only ``RATINGS.assignments.jsonl``:
+one JSON object per line, ``{"event": "assign", "rater", "created", "segments": [{"segment",
+"order": [video ids]}]}`` or ``{"event": "played", "rater", "segment", "video", "at"}``,
+each appended with one ``write`` (then ``fsync``), so storing one costs the same however
+many raters came before. Earlier versions rewrote ``RATINGS.assignments.json``
+(``{"raters": {rater: {"created", "segments", "played"}}}``) on every change; such a file
+is still read, as the state the log continues, and never written again.
+
+Malformed requests get a 4xx status with a JSON ``{"error": message}``, never a dropped
+connection: a bad path (a control character, a segment over 255 bytes, a path over 1024
+characters), a missing, malformed or oversized ``Content-Length``, a body that is short,
+not UTF-8, not JSON, nested too deeply or not an object, an unknown method. A client
+that stalls is cut off after ``--timeout`` seconds (408 once its request line came); any
+other error is a JSON 500, with the traceback on stderr.
+
 The "played to the end" check rests on the page's reports: it stops a rater who skips a
 video in the page, not someone who forges requests; the timestamps are kept for that.
 """
@@ -28,6 +45,7 @@ video in the page, not someone who forges requests; the timestamps are kept for 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import fcntl
 import json
 import mimetypes
@@ -37,6 +55,8 @@ import re
 import secrets
 import sys
 import threading
+import time
+import traceback
 from collections import Counter
 from datetime import UTC, datetime
 from http import HTTPStatus
@@ -44,12 +64,23 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
-from hmjax.study.layout import Study, StudyError, _write_json, load_study
+from hmjax.study.layout import Study, StudyError, load_study
 
-__all__ = ["ApiError", "RatingStore", "StudyServer", "add_arguments", "make_server", "run"]
+__all__ = [
+    "ApiError",
+    "RatingStore",
+    "StudyServer",
+    "add_arguments",
+    "make_server",
+    "read_assignments",
+    "run",
+]
 
 HOST = "127.0.0.1"
 MAX_BODY = 64 * 1024
+MAX_PATH = 1024
+MAX_RATERS = 10_000
+TIMEOUT = 20.0  # seconds a client may stall (per read or write; in all for a body)
 RATER = re.compile(r"^[A-Za-z0-9._-]{1,64}$")
 TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
          ".css": "text/css; charset=utf-8", ".mp4": "video/mp4"}  # fmt: skip
@@ -83,6 +114,89 @@ def _fields(body, required: tuple[str, ...]) -> dict:
     return body
 
 
+def _append(path: Path, data: bytes) -> None:
+    """Append ``data`` with one ``write`` under ``flock`` (also against another process on
+    the file), then ``fsync``."""
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        os.write(fd, data)
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _replay(assignments: dict[str, dict], record: dict) -> None:
+    """Apply one record of the assignment log (KeyError, TypeError, ValueError if bad)."""
+    if record["event"] == "assign":
+        rater = record["rater"]
+        if not isinstance(rater, str) or rater in assignments:
+            raise ValueError(f"rater {rater!r} assigned twice")
+        segments = [
+            {"segment": str(i["segment"]), "order": [str(v) for v in i["order"]]}
+            for i in record["segments"]
+        ]
+        assignments[rater] = {"created": record["created"], "segments": segments, "played": {}}
+    elif record["event"] == "played":
+        played = assignments[record["rater"]]["played"].setdefault(record["segment"], {})
+        played.setdefault(record["video"], record["at"])
+    else:
+        raise ValueError(f"unknown event {record['event']!r}")
+
+
+def _legacy_records(raters: dict):
+    """The records of the log that an old ``RATINGS.assignments.json`` amounts to."""
+    for rater, a in raters.items():
+        yield {
+            "event": "assign",
+            "rater": rater,
+            "created": a["created"],
+            "segments": a["segments"],
+        }
+        for segment, videos in a["played"].items():
+            for video, at in videos.items():
+                yield {
+                    "event": "played",
+                    "rater": rater,
+                    "segment": segment,
+                    "video": video,
+                    "at": at,
+                }
+
+
+def read_assignments(ratings: str | Path) -> dict[str, dict]:
+    """The assignments stored beside the ratings file ``ratings``: ``{rater: {"created",
+    "segments": [{"segment", "order"}], "played": {segment: {video: time}}}}``, from an
+    old ``RATINGS.assignments.json`` (if any) and the log ``RATINGS.assignments.jsonl``.
+
+    Raises:
+        StudyError: an unreadable file or log line; the message names it.
+    """
+    ratings = Path(ratings)
+    legacy = ratings.with_name(ratings.name + ".assignments.json")
+    assignments: dict[str, dict] = {}
+    if legacy.is_file():
+        try:
+            for record in _legacy_records(json.loads(legacy.read_text())["raters"]):
+                _replay(assignments, record)
+        except (ValueError, KeyError, TypeError, AttributeError) as err:
+            raise StudyError(f"{legacy}: unreadable assignments ({err!r})") from None
+    log = ratings.with_name(ratings.name + ".assignments.jsonl")
+    if log.is_file():
+        with log.open(encoding="utf-8") as f:
+            for number, line in enumerate(f, start=1):
+                if not line.strip():
+                    continue
+                try:
+                    _replay(assignments, json.loads(line))
+                except (ValueError, KeyError, TypeError) as err:
+                    raise StudyError(
+                        f"{log}, line {number}: not an assignment record ({err!r}); the "
+                        "server only appends to this file: fix or remove that line"
+                    ) from None
+    return assignments
+
+
 class RatingStore:
     """Assignments, played reports and ratings of one study; thread-safe, persisted.
 
@@ -92,9 +206,19 @@ class RatingStore:
             lines count as already rated).
         per_rater: segments per rater (the paper: 10 of 20).
         seed: seed of the random assignment and placement (``None``: unpredictable).
+        max_raters: raters taken at most, those of earlier runs included.
     """
 
-    def __init__(self, study: Study, ratings: str | Path, per_rater: int, seed: int | None = None):
+    def __init__(
+        self,
+        study: Study,
+        ratings: str | Path,
+        per_rater: int,
+        seed: int | None = None,
+        max_raters: int = MAX_RATERS,
+    ):
+        if max_raters < 1:
+            raise StudyError(f"--max-raters must be >= 1, got {max_raters}")
         if per_rater < 1:
             raise StudyError(f"--per-rater must be >= 1, got {per_rater}")
         if per_rater > len(study.segments):
@@ -103,19 +227,18 @@ class RatingStore:
             )
         self.study = study
         self.per_rater = per_rater
+        self.max_raters = max_raters
         self.ratings = Path(ratings)
         site = study.site.resolve()
         if self.ratings.resolve().is_relative_to(site):
             raise StudyError(f"the ratings file {self.ratings} must not be inside {site}")
-        self.state_path = self.ratings.with_name(self.ratings.name + ".assignments.json")
+        self.log_path = self.ratings.with_name(self.ratings.name + ".assignments.jsonl")
         self._lock = threading.Lock()
         self._rng = random.Random(seed if seed is not None else secrets.randbits(64))
-        self.assignments: dict[str, dict] = {}
-        if self.state_path.is_file():
-            try:
-                self.assignments = json.loads(self.state_path.read_text())["raters"]
-            except (ValueError, KeyError, TypeError) as err:
-                raise StudyError(f"{self.state_path}: unreadable assignments ({err})") from None
+        self.assignments = read_assignments(self.ratings)
+        self._counts = Counter({s.id: 0 for s in study.segments})
+        for a in self.assignments.values():
+            self._counts.update(item["segment"] for item in a["segments"])
         self.rated: set[tuple[str, str]] = set()
         if self.ratings.is_file():
             with self.ratings.open(encoding="utf-8") as f:
@@ -138,26 +261,25 @@ class RatingStore:
 
     def counts(self) -> Counter:
         """How many raters each segment is assigned to."""
-        c = Counter({s.id: 0 for s in self.study.segments})
-        for a in self.assignments.values():
-            c.update(item["segment"] for item in a["segments"])
-        return c
+        with self._lock:
+            return Counter(self._counts)
 
-    def _save(self) -> None:
-        _write_json(self.state_path, {"raters": self.assignments})
+    def _store(self, record: dict) -> None:
+        """Append ``record`` to the log, then apply it (so nothing is applied unstored)."""
+        _append(self.log_path, (json.dumps(record) + "\n").encode())
+        _replay(self.assignments, record)
 
     def _assign(self, rater: str) -> dict:
-        counts = self.counts()
         ids = [s.id for s in self.study.segments]
         self._rng.shuffle(ids)  # random among equally used segments
-        chosen = sorted(ids, key=lambda s: counts[s])[: self.per_rater]
+        chosen = sorted(ids, key=lambda s: self._counts[s])[: self.per_rater]
         self._rng.shuffle(chosen)  # presentation order
         items = []
         for seg in chosen:
             videos = [v.id for v in self.study.segment(seg).videos]
             self._rng.shuffle(videos)  # placement on the page
             items.append({"segment": seg, "order": videos})
-        return {"created": _now(), "segments": items, "played": {}}
+        return {"event": "assign", "rater": rater, "created": _now(), "segments": items}
 
     def _view(self, rater: str) -> dict:
         a = self.assignments[rater]
@@ -204,13 +326,18 @@ class RatingStore:
         if rater and not RATER.match(rater):
             raise ApiError(400, "a rater id has 1-64 letters, digits, '.', '_' or '-'")
         with self._lock:
+            if rater not in self.assignments and len(self.assignments) >= self.max_raters:
+                raise ApiError(
+                    403, f"the study is full: it takes {self.max_raters} raters, no more"
+                )
             if not rater:
                 rater = "r-" + secrets.token_hex(4)
                 while rater in self.assignments:
                     rater = "r-" + secrets.token_hex(4)
             if rater not in self.assignments:
-                self.assignments[rater] = self._assign(rater)
-                self._save()
+                record = self._assign(rater)
+                self._store(record)
+                self._counts.update(item["segment"] for item in record["segments"])
             return self._view(rater)
 
     def played(self, body) -> dict:
@@ -219,9 +346,9 @@ class RatingStore:
             item = self._item(b["rater"], b["segment"])
             if b["video"] not in item["order"]:
                 raise ApiError(400, f"unknown video {b['video']!r} for segment {b['segment']}")
-            played = self.assignments[b["rater"]]["played"].setdefault(b["segment"], {})
-            played.setdefault(b["video"], _now())
-            self._save()
+            if b["video"] not in self.assignments[b["rater"]]["played"].get(b["segment"], {}):
+                self._store({"event": "played", **b, "at": _now()})
+            played = self.assignments[b["rater"]]["played"][b["segment"]]
             return {"played": sorted(played), "complete": set(played) >= set(item["order"])}
 
     def rate(self, body) -> dict:
@@ -276,13 +403,7 @@ class RatingStore:
                 + "\n"
                 for pos, vid in enumerate(order, start=1)
             ).encode()
-            fd = os.open(self.ratings, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX)  # also against another process on the file
-                os.write(fd, lines)
-                os.fsync(fd)
-            finally:
-                os.close(fd)
+            _append(self.ratings, lines)
             self.rated.add((rater, segment))
             mine = self.assignments[rater]["segments"]
             left = sum((rater, i["segment"]) not in self.rated for i in mine)
@@ -290,15 +411,21 @@ class RatingStore:
 
 
 class StudyServer(ThreadingHTTPServer):
-    """A threading HTTP server on 127.0.0.1 serving one study."""
+    """A threading HTTP server on 127.0.0.1 serving one study; a client that stalls for
+    ``timeout`` seconds is cut off."""
 
     daemon_threads = True
     request_queue_size = 128  # socketserver's 5 resets bursts of simultaneous raters
 
-    def __init__(self, store: RatingStore, port: int = 0, quiet: bool = False):
+    def __init__(
+        self, store: RatingStore, port: int = 0, quiet: bool = False, timeout: float = TIMEOUT
+    ):
+        if not timeout > 0:
+            raise StudyError(f"--timeout must be > 0 seconds, got {timeout}")
         self.store = store
         self.site = store.study.site.resolve()
         self.quiet = quiet
+        self.request_timeout = timeout  # not `timeout`: socketserver's, for handle_request
         super().__init__((HOST, port), StudyHandler)
 
     @property
@@ -310,12 +437,19 @@ class StudyHandler(BaseHTTPRequestHandler):
     server: StudyServer
     server_version = "hmjax-study"
     sys_version = ""
+    default_request_version = "HTTP/1.0"  # a status line even for a garbled request line
+
+    def setup(self):
+        self.timeout = self.server.request_timeout  # the socket's, set by super().setup()
+        self._responded = False
+        super().setup()
 
     def log_message(self, format, *args):
         if not self.server.quiet:
             sys.stderr.write(f"{self.address_string()} - {format % args}\n")
 
     def _send(self, status: int, body: bytes, ctype: str, extra: dict | None = None) -> None:
+        self._responded = True
         self.send_response(status)
         self.send_header("Content-Type", ctype)
         self.send_header("Content-Length", str(len(body)))
@@ -327,54 +461,136 @@ class StudyHandler(BaseHTTPRequestHandler):
         if self.command != "HEAD":
             self.wfile.write(body)
 
-    def _json(self, status: int, data: dict) -> None:
-        self._send(status, json.dumps(data).encode(), "application/json")
+    def _json(self, status: int, data: dict, extra: dict | None = None) -> None:
+        self._send(status, json.dumps(data).encode(), "application/json", extra)
 
-    def _error(self, status: int, message: str) -> None:
-        self._json(status, {"error": message})
+    def _error(self, status: int, message: str, extra: dict | None = None) -> None:
+        self._json(status, {"error": message}, extra)
+
+    # -- errors: every request gets an answer ----------------------------------------------
+
+    def send_error(self, code, message=None, explain=None):
+        """The refusals of ``http.server`` itself (request line, headers, method) as JSON."""
+        extra = {"Connection": "close"}
+        if code == HTTPStatus.NOT_IMPLEMENTED:  # no do_<METHOD>
+            code, message = 405, f"method {self.command} not allowed: use GET, HEAD or POST"
+            extra["Allow"] = "GET, HEAD, POST"
+        message = message or self.responses.get(code, ("error",))[0]
+        self.close_connection = True
+        self._error(code, f"{message}: {explain}" if explain else message, extra)
+
+    def parse_request(self):
+        try:
+            return super().parse_request()
+        except TimeoutError:  # the headers stalled
+            self.close_connection = True
+            self._error(408, f"request timed out after {self.timeout:g} s")
+            return False
+
+    def _answer(self, respond) -> None:
+        """Run ``respond``; a refusal, a stalled client or a bug becomes a JSON error."""
+        try:
+            respond()
+            return
+        except ApiError as err:
+            status, message = err.status, err.message
+        except TimeoutError:
+            status, message = 408, f"request timed out after {self.timeout:g} s"
+        except ConnectionError:  # the client went away: nobody to answer
+            self.close_connection = True
+            return
+        except Exception:
+            traceback.print_exc()
+            status, message = 500, "internal error of the study server (its log has the details)"
+        self.close_connection = True
+        if not self._responded:  # else too late for a status line
+            with contextlib.suppress(OSError):
+                self._error(status, message)
+
+    def _target(self) -> str:
+        """The decoded path of the request target, checked for what no file name holds."""
+        try:
+            path = unquote(urlsplit(self.path).path)
+        except ValueError:
+            raise ApiError(400, f"bad request target {self.path[:100]!r}") from None
+        if any(ord(c) < 32 or ord(c) == 127 for c in path):
+            raise ApiError(400, "the path holds a control character")
+        if len(path) > MAX_PATH:
+            raise ApiError(400, f"the path is over {MAX_PATH} characters")
+        if any(len(p.encode()) > 255 for p in path.split("/")):
+            raise ApiError(400, "a path segment is over 255 bytes")
+        return path
+
+    def _body(self):
+        """The JSON body of a POST, read within ``timeout`` in all."""
+        lengths = self.headers.get_all("Content-Length") or []
+        if not lengths:
+            raise ApiError(411, "a Content-Length header is required")
+        if len(set(lengths)) > 1 or not re.fullmatch(r"[0-9]+", lengths[0].strip()):
+            raise ApiError(400, f"Content-Length must be one whole number, got {lengths}")
+        length = int(lengths[0])
+        if length > MAX_BODY:
+            raise ApiError(413, f"request body over {MAX_BODY} bytes")
+        deadline = time.monotonic() + self.timeout  # a trickle of bytes does not extend it
+        raw = bytearray()
+        try:
+            while len(raw) < length:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError
+                self.connection.settimeout(left)
+                chunk = self.rfile.read1(length - len(raw))
+                if not chunk:
+                    raise ApiError(
+                        400, f"the body is shorter than its Content-Length ({len(raw)} of "
+                        f"{length} bytes)",
+                    )  # fmt: skip
+                raw += chunk
+        finally:
+            self.connection.settimeout(self.timeout)
+        try:
+            return json.loads(raw.decode("utf-8"))
+        except RecursionError:
+            raise ApiError(400, "the request body is nested too deeply") from None
+        except (UnicodeDecodeError, ValueError):
+            raise ApiError(400, "the request body is not valid JSON") from None
+
+    # -- methods ---------------------------------------------------------------------------
 
     def do_POST(self):
+        self._answer(self._post)
+
+    def do_GET(self):
+        self._answer(self._get)
+
+    do_HEAD = do_GET
+
+    def _post(self) -> None:
         routes = {
             "/api/start": self.server.store.start,
             "/api/played": self.server.store.played,
             "/api/rate": self.server.store.rate,
         }
-        handler = routes.get(urlsplit(self.path).path)
+        handler = routes.get(self._target())
         if handler is None:
-            return self._error(404, f"no such API: {self.path}")
-        try:
-            length = int(self.headers.get("Content-Length", ""))
-        except ValueError:
-            return self._error(411, "a Content-Length header is required")
-        if length > MAX_BODY or length < 0:
-            return self._error(413, f"request body over {MAX_BODY} bytes")
-        raw = self.rfile.read(length)
-        try:
-            body = json.loads(raw.decode("utf-8"))
-        except (UnicodeDecodeError, ValueError):
-            return self._error(400, "the request body is not valid JSON")
-        try:
-            self._json(200, handler(body))
-        except ApiError as err:
-            self._error(err.status, err.message)
+            raise ApiError(404, f"no such API: {self.path}")
+        self._json(200, handler(self._body()))
 
-    def do_GET(self):
-        path = unquote(urlsplit(self.path).path)
+    def _get(self) -> None:
+        path = self._target()
         if path.startswith("/api/"):
-            return self._error(405, "use POST for the API")
+            raise ApiError(405, "use POST for the API")
         name = "index.html" if path in ("", "/") else path.lstrip("/")
         parts = Path(name).parts
         if any(p.startswith(".") for p in parts) or "\\" in name:
-            return self._error(404, "not found")
+            raise ApiError(404, "not found")
         target = (self.server.site / name).resolve()
         if not target.is_relative_to(self.server.site) or not target.is_file():
-            return self._error(404, "not found")
+            raise ApiError(404, "not found")
         ctype = TYPES.get(target.suffix) or mimetypes.guess_type(target.name)[0]
         if ctype is None:
-            return self._error(404, "not found")
+            raise ApiError(404, "not found")
         self._file(target, ctype)
-
-    do_HEAD = do_GET
 
     def _file(self, target: Path, ctype: str) -> None:
         size = target.stat().st_size
@@ -383,16 +599,17 @@ class StudyHandler(BaseHTTPRequestHandler):
         extra = {"Accept-Ranges": "bytes"}
         rng = self.headers.get("Range")
         if rng:
-            m = re.fullmatch(r"bytes=(\d*)-(\d*)", rng.strip())
+            bad = {"Content-Range": f"bytes */{size}"}
+            m = re.fullmatch(r"bytes=([0-9]{0,18})-([0-9]{0,18})", rng.strip())
             if not m or (not m[1] and not m[2]):
-                return self._send(416, b"", "text/plain", {"Content-Range": f"bytes */{size}"})
+                return self._error(416, f"unsupported range {rng[:100]!r}", bad)
             if m[1]:
                 start = int(m[1])
                 end = min(int(m[2]), size - 1) if m[2] else size - 1
             else:  # the last N bytes
                 start = max(0, size - int(m[2]))
             if start > end or start >= size:
-                return self._send(416, b"", "text/plain", {"Content-Range": f"bytes */{size}"})
+                return self._error(416, f"range {rng!r} outside the {size} bytes", bad)
             status = HTTPStatus.PARTIAL_CONTENT
             extra["Content-Range"] = f"bytes {start}-{end}/{size}"
         with target.open("rb") as f:
@@ -409,15 +626,17 @@ def make_server(
     port: int = 0,
     seed: int | None = None,
     quiet: bool = False,
+    max_raters: int = MAX_RATERS,
+    timeout: float = TIMEOUT,
 ) -> StudyServer:
     """A :class:`StudyServer` for the study in ``study_dir`` (``port=0``: any free port);
     call ``serve_forever()`` (e.g. in a thread) and ``shutdown()``."""
     study = load_study(study_dir)
     store = RatingStore(
         study, ratings if ratings is not None else Path(study_dir) / "ratings.jsonl",
-        per_rater, seed,
+        per_rater, seed, max_raters,
     )  # fmt: skip
-    return StudyServer(store, port, quiet)
+    return StudyServer(store, port, quiet, timeout)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -428,6 +647,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--ratings", type=Path, default=None, help="JSONL file of ratings (STUDY/ratings.jsonl)"
     )
     parser.add_argument("--per-rater", type=int, default=10, help="segments per rater (10)")
+    parser.add_argument(
+        "--max-raters", type=int, default=MAX_RATERS,
+        help=f"raters taken at most, earlier runs' included ({MAX_RATERS})",
+    )  # fmt: skip
+    parser.add_argument(
+        "--timeout", type=float, default=TIMEOUT,
+        help=f"seconds before a stalled client is cut off ({TIMEOUT:g})",
+    )  # fmt: skip
     parser.add_argument("--seed", type=int, default=None, help="seed of assignment and order")
     parser.add_argument("--quiet", action="store_true", help="no request log")
 
@@ -437,7 +664,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         server = make_server(
             args.study, args.ratings, args.per_rater, port=args.port, seed=args.seed,
-            quiet=args.quiet,
+            quiet=args.quiet, max_raters=args.max_raters, timeout=args.timeout,
         )  # fmt: skip
     except (StudyError, OSError) as err:
         print(f"hmjax study serve: error: {err}", file=sys.stderr)
@@ -445,7 +672,8 @@ def run(args: argparse.Namespace) -> int:
     store = server.store
     print(
         f"serving {len(store.study.segments)} segments x {len(store.study.conditions)} "
-        f"conditions at {server.url} ({store.per_rater} per rater); ratings -> {store.ratings}"
+        f"conditions at {server.url} ({store.per_rater} per rater, at most {store.max_raters} "
+        f"raters); ratings -> {store.ratings}"
     )
     try:
         server.serve_forever()

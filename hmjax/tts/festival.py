@@ -39,7 +39,10 @@ _ALNUM = re.compile(r"[^\w]", re.UNICODE)
 def available() -> str | None:
     """Return None when festival can run here, else the reason it cannot."""
     if shutil.which("festival") is None:
-        return "festival is not installed (Debian: apt-get install festival festvox-kallpc16k)"
+        return (
+            "festival is not installed (Debian: apt-get install festival festvox-kallpc16k "
+            "festvox-us-slt-hts)"
+        )
     return None
 
 
@@ -111,9 +114,8 @@ def synthesize_many(
         `TTSError` that sentence raised. A failing sentence does not lose the others: when
         the batch script fails, the sentences are retried one at a time.
     """
-    reason = available()
-    if reason:
-        raise TTSError(reason)
+    # The caller's errors (voice, sentences) come before the machine's (festival missing),
+    # so a bad sentence reads the same everywhere.
     command = _voice_command(voice)
     results: list = [None] * len(texts)
     todo = []
@@ -123,6 +125,9 @@ def synthesize_many(
             todo.append(index)
         except TTSError as error:
             results[index] = error
+    reason = available() if todo else None
+    if reason:
+        raise TTSError(reason)
     with tempfile.TemporaryDirectory(prefix="hmjax-festival-") as tmp:
         folder = Path(tmp)
         batch = [texts[i] for i in todo]
