@@ -15,6 +15,9 @@ defaults:
 task: reproduce
 # Also run the validation grid (Figure 2) before the CV; always on with model.select=grid.
 grid: false
+# Skip the units (CV folds, grid state counts) whose part is already written for this
+# config hash, so a killed run resumes; resume=false recomputes every unit.
+resume: true
 
 hydra:
   run:

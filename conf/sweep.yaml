@@ -15,6 +15,9 @@ defaults:
 task: sweep
 # eval.fold=null: the 80/20 speaker-disjoint validation split; an integer: CV fold f.
 grid: true
+# Skip the units (CV folds, grid state counts) whose part is already written for this
+# config hash, so a killed run resumes; resume=false recomputes every unit.
+resume: true
 
 hydra:
   run:

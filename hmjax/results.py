@@ -13,6 +13,9 @@ intact. Nothing relies on Hydra's ``on_multirun_end`` (skipped after a failure):
 is a separate, idempotent :func:`collect`. Readers (pyarrow datasets) skip names that
 start with ``.`` or ``_``.
 
+A rerun can resume instead: :func:`check_part` says whether a job's part is already there,
+complete (it reads back in full) and of the same ``config_hash``, so the job can be skipped.
+
 Rows are long format: one row per (condition, fold, num_states, iteration, metric) and
 the columns of :data:`COLUMNS`; the job's resolved config (YAML) and the code version are
 stored in the file's schema metadata and as the ``config_hash`` / ``code_version`` columns.
@@ -26,6 +29,7 @@ import re
 import traceback
 from collections.abc import Mapping
 from pathlib import Path
+from typing import NamedTuple
 
 import pandas as pd
 import pyarrow as pa
@@ -35,6 +39,8 @@ from hmjax.files import atomic_file, atomic_path
 
 __all__ = [
     "COLUMNS",
+    "PartCheck",
+    "check_part",
     "collect",
     "job_id",
     "part_path",
@@ -144,6 +150,46 @@ def record_failure(results_dir: str | Path, job: str, error: BaseException) -> P
     with atomic_file(target, "w") as handle:
         handle.write(text)
     return target
+
+
+class PartCheck(NamedTuple):
+    """Whether a job's part is finished (:func:`check_part`).
+
+    Attributes:
+        done: the part reads back in full, has rows, and every row has the config hash.
+        reason: why it is not done (``missing``, ``unreadable ...``, ...); ``""`` if done.
+        code_versions: the ``code_version`` values of its rows (when done).
+    """
+
+    done: bool
+    reason: str
+    code_versions: tuple[str, ...] = ()
+
+
+def check_part(results_dir: str | Path, stage: str, job: str, config_hash: str) -> PartCheck:
+    """Is the part of ``job`` in ``stage`` finished for ``config_hash``?
+
+    The whole file is read (a truncated or corrupt file fails here; parts are small), so a
+    resumed run skips only parts :func:`collect` will read.
+    """
+    path = part_path(results_dir, stage, job)
+    if not path.is_file():
+        return PartCheck(False, "missing")
+    try:
+        table = pq.read_table(path)
+    except Exception as error:  # truncated, corrupt or foreign
+        return PartCheck(False, f"unreadable parquet part ({type(error).__name__}: {error})")
+    if table.num_rows == 0:
+        return PartCheck(False, "no rows")
+    if "config_hash" not in table.column_names:
+        return PartCheck(False, "no config_hash column")
+    hashes = set(table.column("config_hash").to_pylist())
+    if hashes != {config_hash}:
+        return PartCheck(False, f"config_hash {sorted(map(str, hashes))} is not {config_hash}")
+    versions = (
+        table.column("code_version").to_pylist() if "code_version" in table.column_names else []
+    )
+    return PartCheck(True, "", tuple(sorted(set(map(str, versions)))))
 
 
 def read_parts(results_dir: str | Path) -> tuple[pd.DataFrame, list[tuple[str, str]]]:

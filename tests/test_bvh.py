@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import re
 
 import numpy as np
 import pytest
@@ -145,3 +146,27 @@ def test_bad_files_are_refused_naming_the_file(tmp_path):
 
 def test_every_permutation_is_a_writable_order():
     assert sorted(BVH_CHANNEL_ORDERS) == sorted("".join(p) for p in itertools.permutations("XYZ"))
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda t: re.sub(r"Frame Time:.*", "Frame Time: 1e30", t), r"no valid 'Frame Time:'"),
+        (lambda t: re.sub(r"Frame Time:.*", "Frame Time: 0", t), r"no valid 'Frame Time:'"),
+        (lambda t: re.sub(r"Frame Time:.*", "Frame Time: nan", t), r"no valid 'Frame Time:'"),
+        (lambda t: t[: t.rindex("\n", 0, len(t) - 1)] + "\n" + _wild_row(t), r"beyond ±360°"),
+    ],
+    ids=["huge frame time", "zero frame time", "NaN frame time", "1e30 rotation"],
+)
+def test_corrupt_motion_values_are_refused(tmp_path, edit, message):
+    text = write_bvh(tmp_path / "take.bvh", _head_angles(20)).read_text()
+    bad = tmp_path / "bad.bvh"
+    bad.write_text(edit(text))
+    with pytest.raises(BadInputError, match=rf"bad\.bvh: .*{message}"):
+        read_bvh(bad)
+
+
+def _wild_row(text: str) -> str:
+    """The last motion row with every value replaced by 1e30."""
+    last = text.rstrip("\n").splitlines()[-1]
+    return " ".join("1e30" for _ in last.split()) + "\n"

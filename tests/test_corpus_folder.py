@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -168,3 +169,200 @@ def test_real_clips_prosody(real_clips):
         assert 0.2 < u.voiced.mean() < 0.95  # real speech has pauses and unvoiced sounds
         assert 70.0 < np.median(voiced) < 300.0
         assert u.intensity_db.max() - u.intensity_db.min() > 8.0  # measured 15-50 dB
+
+
+# ---- bad input -------------------------------------------------------------------------
+# One folder holding one bad utterance per case: each is excluded with a reason naming the
+# problem and the file, the good one is kept, and nothing is lost (kept + excluded = all).
+
+_CHANNELS = ["Zrotation", "Xrotation", "Yrotation"]
+
+
+def _good(root: Path, name: str, duration: float = 1.0) -> None:
+    write_wav(root / f"{name}.wav", harmonic(150.0, duration)[0])
+    write_headpose_csv(root / f"{name}.headpose.csv", head_curves(int(duration * 25), 25.0))
+
+
+def _set_cell(path: Path, row: int, column: int, value: str) -> None:
+    lines = path.read_text().splitlines()
+    cells = lines[row + 1].split(",")
+    cells[column] = value
+    lines[row + 1] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _random(n: int) -> bytes:
+    return bytes(np.random.default_rng(n).integers(0, 256, n, dtype=np.uint8))
+
+
+# name -> (how to spoil the good utterance, what the reason says, the file it names)
+_BAD = {
+    "abc": (
+        lambda r: _set_cell(r / "abc.headpose.csv", 4, 3, "abc"),
+        "non-numeric value 'abc' in column 'pitch_deg', row 5",
+        "abc.headpose.csv",
+    ),
+    "huge_angle": (
+        lambda r: _set_cell(r / "huge_angle.headpose.csv", 4, 4, "1e300"),
+        "implausible head angle 1e+300 deg",
+        "huge_angle.headpose.csv",
+    ),
+    "flip": (
+        lambda r: _set_cell(r / "flip.headpose.csv", 4, 5, "179"),
+        "implausible head rotation: roll 179.0 deg",
+        "flip.headpose.csv",
+    ),
+    "one_sample": (
+        lambda r: (
+            write_wav(r / "one_sample.wav", np.array([0.1])),
+            write_headpose_csv(r / "one_sample.headpose.csv", head_curves(2, 25.0)),
+        ),
+        "audio too short for Praat (0.000 s < 0.057 s)",
+        "one_sample.wav",
+    ),
+    "low_rate": (
+        lambda r: write_wav(r / "low_rate.wav", harmonic(150.0, 1.0, sr=4000)[0], 4000),
+        "sample rate 4000 Hz is below the 8000 Hz",
+        "low_rate.wav",
+    ),
+    "loud": (
+        lambda r: soundfile.write(
+            str(r / "loud.wav"), harmonic(150.0, 1.0)[0] * 1e30, 16000, subtype="FLOAT"
+        ),
+        "not audio",
+        "loud.wav",
+    ),
+    "truncated_wav": (
+        lambda r: (r / "truncated_wav.wav").write_bytes(
+            (r / "truncated_wav.wav").read_bytes()[:5000]
+        ),
+        "truncated audio",
+        "truncated_wav.wav",
+    ),
+    "random_wav": (
+        lambda r: (r / "random_wav.wav").write_bytes(_random(4000)),
+        "unreadable audio",
+        "random_wav.wav",
+    ),
+    "silent": (lambda r: write_wav(r / "silent.wav", np.zeros(16000)), "all zeros", "silent.wav"),
+    "random_csv": (
+        lambda r: (r / "random_csv.headpose.csv").write_bytes(_random(3000)),
+        "unreadable CSV",
+        "random_csv.headpose.csv",
+    ),
+    "empty_csv": (
+        lambda r: (r / "empty_csv.headpose.csv").write_text(""),
+        "empty CSV",
+        "empty_csv.headpose.csv",
+    ),
+    "sparse_csv": (
+        lambda r: (r / "sparse_csv.headpose.csv").write_text(
+            "time_s,face_found,pitch_deg,yaw_deg,roll_deg\n0,1,0,0,0\n1e6,1,0,0,0\n"
+        ),
+        "motion gap too long: rows every 1e+06 s",
+        "sparse_csv.headpose.csv",
+    ),
+    "long_head": (
+        lambda r: write_headpose_csv(r / "long_head.headpose.csv", head_curves(50, 25.0)),
+        "length mismatch: audio 1.000 s, motion 2.000 s",
+        "long_head.headpose.csv",
+    ),
+    "bvh_frame_time": (
+        lambda r: (
+            (r / "bvh_frame_time.headpose.csv").unlink(),
+            write_bvh(r / "bvh_frame_time.bvh", {"Head": _CHANNELS}, np.zeros((120, 9)), 1e30),
+        ),
+        "unreadable BVH",
+        "bvh_frame_time.bvh",
+    ),
+    "random_textgrid": (
+        lambda r: (r / "random_textgrid.TextGrid").write_bytes(_random(300)),
+        "unreadable TextGrid",
+        "random_textgrid.TextGrid",
+    ),
+    "late_words": (
+        lambda r: _write_textgrid(
+            r / "late_words.TextGrid", [(0.1, 0.4, "early"), (3.0, 4.0, "late")], 4.0
+        ),
+        "word 'late' at 3.000-4.000 s is not inside the audio (0-1.000 s)",
+        "late_words.TextGrid",
+    ),
+    "bad_transcript": (
+        lambda r: (r / "bad_transcript.txt").mkdir(),
+        "unreadable transcript",
+        "bad_transcript.txt",
+    ),
+}
+
+
+@pytest.fixture(scope="module")
+def bad_folder(tmp_path_factory):
+    root = tmp_path_factory.mktemp("bad_folder")
+    _good(root, "good")
+    for name, (spoil, _, _) in _BAD.items():
+        _good(root, name)
+        spoil(root)
+    return root
+
+
+@pytest.fixture(scope="module")
+def bad_corpus(bad_folder):
+    return load_folder(bad_folder, progress=False)
+
+
+def test_only_the_good_item_is_kept_and_nothing_is_lost(bad_corpus):
+    assert bad_corpus.ids == ("good",)
+    assert sorted(item for item, _ in bad_corpus.excluded) == sorted(_BAD)
+
+
+@pytest.mark.parametrize("name", list(_BAD))
+def test_bad_item_is_excluded_with_reason_and_file(bad_corpus, name):
+    _, why, file = _BAD[name]
+    reason = dict(bad_corpus.excluded)[name]
+    assert why in reason and file in reason and "unexpected error" not in reason
+
+
+def test_reading_and_extraction_share_the_minimum_length(tmp_path):
+    # Issue: a 1-sample wav was kept by `hmjax corpus info` and only dropped at feature
+    # extraction. Now both apply hmjax.features.prosody.check_audio, with the same reason.
+    _good(tmp_path, "good")
+    _BAD["one_sample"][0](tmp_path)
+    corpus = load_folder(tmp_path, progress=False)
+    assert corpus.ids == ("good",)
+    at_reading = dict(corpus.excluded)["one_sample"]
+    forced = Corpus(
+        [
+            dataclasses.replace(
+                corpus["good"], id="one_sample", wav_path=tmp_path / "one_sample.wav", num_frames=1
+            )
+        ]
+    )
+    at_extraction = dict(extract_corpus(forced, num_workers=1, progress=False).excluded)
+    assert at_extraction["one_sample"] == at_reading
+
+
+def test_cli_reports_bad_items_and_bad_options(bad_folder, tmp_path, capsys):
+    rc = hmjax_main(["corpus", "info", str(bad_folder), "--num-workers", "1"])
+    out = capsys.readouterr().out
+    assert rc == 0 and "kept 1 utterances" in out and f"excluded {len(_BAD)}" in out
+    assert "one_sample: audio too short for Praat" in out
+    assert "unexpected error" not in out
+    for option in ("--max-gap-s", "--max-length-mismatch-s"):
+        for value in ("-1", "nan"):
+            assert hmjax_main(["corpus", "info", str(bad_folder), option, value]) == 2
+            assert option.lstrip("-").replace("-", "_") in capsys.readouterr().err
+    blocked = tmp_path / "no_dir" / "m.parquet"
+    assert hmjax_main(["corpus", "info", str(bad_folder), "--manifest", str(blocked)]) == 2
+    assert "cannot write the manifest" in capsys.readouterr().err
+    only_bad = tmp_path / "only_bad"
+    only_bad.mkdir()
+    _good(only_bad, "x")
+    write_wav(only_bad / "x.wav", np.zeros(16000))
+    assert hmjax_main(["corpus", "info", str(only_bad), "--num-workers", "1"]) == 1
+
+
+@pytest.mark.parametrize("option", ["max_gap_s", "max_length_mismatch_s"])
+@pytest.mark.parametrize("value", [-0.1, float("nan"), float("inf"), "1"])
+def test_bad_tolerances_fail_before_reading(tmp_path, option, value):
+    with pytest.raises(ValueError, match=option):
+        load_folder(tmp_path, progress=False, **{option: value})

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from corpus_fixtures import (
@@ -190,3 +192,72 @@ def test_missing_root_is_an_error(tmp_path):
         load_iemocap(tmp_path / "nowhere")
     with pytest.raises(FileNotFoundError, match="SessionN"):
         load_iemocap(tmp_path)
+
+
+# ---- bad input -------------------------------------------------------------------------
+
+
+def _sentences(root, utt_id):
+    dialog = utt_id.rsplit("_", 1)[0]
+    base = root / f"Session{int(utt_id[3:5])}" / "sentences"
+    return (
+        base / "wav" / dialog / f"{utt_id}.wav",
+        base / "MOCAP_head" / dialog / f"{utt_id}.txt",
+        base / "ForcedAlignment" / dialog / f"{utt_id}.wdseg",
+    )
+
+
+def test_bad_files_of_kept_utterances_are_reported_and_nothing_is_lost(tmp_path):
+    root = write_iemocap(tmp_path)
+    good = load_iemocap(root, exclude=OVERLAPPED, progress=False)
+    wav, mocap, wdseg = _sentences(root, "Ses01F_impro01_F000")
+    lines = mocap.read_text().splitlines()
+    lines[10] = lines[10].replace(lines[10].split()[2], "abc", 1)
+    mocap.write_text("\n".join(lines) + "\n")
+    wav, mocap, wdseg = _sentences(root, "Ses01M_script01_1_M000")
+    write_wdseg(wdseg, [("HELLO", 10, 30), ("LATE", 500, 600)])  # words past the 0.8 s audio
+    wav, mocap, wdseg = _sentences(root, "Ses01M_script01_1_M005")
+    write_wdseg(wdseg, [("BACKWARDS", 30, 10)])
+    wav, mocap, wdseg = _sentences(root, "Ses01M_script01_1_M006")
+    wav.write_bytes(wav.read_bytes()[:3000])
+    # An unreadable label file: reported, its utterances kept without labels.
+    emo = root / "Session1" / "dialog" / "EmoEvaluation" / "Ses01F_impro01.txt"
+    emo.unlink()
+    emo.mkdir()
+    # An unreadable transcription: reported; its wavs are reported as unreferenced.
+    trans = root / "Session2" / "dialog" / "transcriptions" / "Ses02F_impro02.txt"
+    trans.unlink()
+    trans.mkdir()
+
+    corpus = load_iemocap(root, exclude=OVERLAPPED, progress=False)
+    reasons = dict(corpus.excluded)
+    assert corpus.ids == ("Ses01F_impro01_F001",)
+    assert "non-numeric value 'abc' in column 'pitch', row 9" in reasons["Ses01F_impro01_F000"]
+    assert "Ses01F_impro01_F000.txt" in reasons["Ses01F_impro01_F000"]
+    late = reasons["Ses01M_script01_1_M000"]
+    assert "word 'LATE' at 5.000-6.010 s is not inside the audio (0-0.800 s)" in late
+    assert "Ses01M_script01_1_M000.wdseg" in late
+    assert "word 'BACKWARDS' ends before it starts (line 2)" in reasons["Ses01M_script01_1_M005"]
+    assert "truncated audio" in reasons["Ses01M_script01_1_M006"]
+    assert "Ses01M_script01_1_M006.wav" in reasons["Ses01M_script01_1_M006"]
+    assert "unreadable file" in reasons[str(emo)] and "unreadable file" in reasons[str(trans)]
+    unreferenced = [i for i, why in corpus.excluded if "not in any dialog transcription" in why]
+    assert sorted(Path(i).stem for i in unreferenced) == [
+        "Ses02F_impro02_F000",
+        "Ses02F_impro02_F099",
+    ]
+    assert corpus["Ses01F_impro01_F001"].emotion is None
+    # Nothing lost: every item of the clean load is still kept or reported (the utterance of
+    # the unreadable transcription by its wav).
+    before = set(good.ids) | {item for item, _ in good.excluded}
+    after = set(corpus.ids) | set(reasons)
+    assert before - after == {"Ses02F_impro02_F000"}
+    assert str(_sentences(root, "Ses02F_impro02_F000")[0]) in after
+
+
+@pytest.mark.parametrize("value", [-1.0, float("nan")])
+def test_bad_tolerances(iemocap_root, value):
+    with pytest.raises(ValueError, match="max_gap_s"):
+        load_iemocap(iemocap_root, max_gap_s=value, progress=False)
+    with pytest.raises(ValueError, match="max_length_mismatch_s"):
+        load_iemocap(iemocap_root, max_length_mismatch_s=value, progress=False)

@@ -1,18 +1,30 @@
-"""Hydra configs, the protocol end to end on tiny data, multirun launchers, failures."""
+"""Hydra configs, the protocol end to end on tiny data, multirun launchers, failures,
+resuming, bad input."""
 
 import importlib.util
 import os
+import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from corpus_fixtures import harmonic, write_wav
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
-from hmjax.protocol import Job, make_folds, prepare_fold, simulate_feature_set, validation_split
+from hmjax.protocol import (
+    Job,
+    make_folds,
+    prepare_fold,
+    run,
+    simulate_feature_set,
+    validation_split,
+)
 from hmjax.protocol import config as pconfig
 from hmjax.protocol.apps import CONFIG_DIR
 from hmjax.protocol.report import select_from_grid
@@ -30,6 +42,7 @@ GROUPS = {
 PLUGINS = {
     "joblib": "hydra_plugins.hydra_joblib_launcher",
     "submitit_slurm": "hydra_plugins.hydra_submitit_launcher",
+    "submitit_local": "hydra_plugins.hydra_submitit_launcher",
     "ray": "hydra_plugins.hydra_ray_launcher",
 }
 TINY = [
@@ -93,13 +106,66 @@ def test_every_group_option_instantiates(group, option):
             assert option.split("_")[0] in cfg.hydra.launcher._target_.lower()
 
 
-def test_bad_settings_name_the_key():
-    with pytest.raises(ValueError, match="model.select"):
-        pconfig.ModelConfig(select="best")
-    with pytest.raises(ValueError, match="unknown conditions"):
-        pconfig.EvalConfig(conditions=("M1", "C4"))
-    with pytest.raises(ValueError, match="data.root"):
-        pconfig.DataConfig(source="folder")
+@pytest.mark.parametrize(
+    "cls,kwargs,key",
+    [
+        (pconfig.ModelConfig, dict(select="best"), "model.select"),
+        (pconfig.ModelConfig, dict(num_states=0), "model.num_states"),
+        (pconfig.ModelConfig, dict(grid_states=(8, 0)), "model.grid_states"),
+        (pconfig.ModelConfig, dict(synthesis="best"), "model.synthesis"),
+        (pconfig.TrainConfig, dict(num_iters=-1), "train.num_iters"),
+        (pconfig.TrainConfig, dict(grid_iters=0), "train.grid_iters"),
+        (pconfig.AdaptConfig, dict(c31_iters=-2), "adapt.c31_iters"),
+        (pconfig.AdaptConfig, dict(prior_weight=2.0), "prior_weight"),
+        (pconfig.EvalConfig, dict(conditions=("M1", "C4")), "unknown conditions"),
+        (pconfig.EvalConfig, dict(num_folds=0), "eval.num_folds"),
+        (pconfig.EvalConfig, dict(num_folds=3, fold=3), "eval.fold"),
+        (pconfig.EvalConfig, dict(validation_fraction=1.0), "eval.validation_fraction"),
+        (pconfig.EvalConfig, dict(knn_k=0), "eval.knn_k"),
+        (pconfig.DataConfig, dict(source="folder"), "data.root"),
+        (pconfig.DataConfig, dict(source="simulated_features", num_utterances=0), "data.num"),
+        (pconfig.LauncherConfig, dict(host_devices=0), "launcher.host_devices"),
+    ],
+)
+def test_bad_settings_name_the_key(cls, kwargs, key):
+    with pytest.raises(ValueError, match=key.replace(".", r"\.")):
+        cls(**kwargs)
+
+
+def _excluded_corpus(root):
+    """A folder corpus (with a parallel voice) whose every utterance is excluded."""
+    for i in range(3):
+        write_wav(root / f"u{i}.wav", harmonic(150.0, 0.5)[0])
+        (root / f"u{i}.headpose.csv").write_text("not,a,head,pose\n")
+    voice = root / "parallel" / "voice-a"
+    voice.mkdir(parents=True)
+    (voice / "speakers.csv").write_text("name,speaker\n")
+    return root
+
+
+def test_bad_data_raises_an_input_error_naming_the_problem(tmp_path):
+    def load(root):
+        data = pconfig.DataConfig(source="folder", root=str(root))
+        features = pconfig.FeaturesConfig(num_workers=1)
+        job = Job(data=data, features=features, launcher=pconfig.LauncherConfig(progress=False))
+        return run.load_data(job)
+
+    with pytest.raises(run.InputError, match="no such corpus folder"):
+        load(tmp_path / "missing")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(run.InputError, match="the corpus is empty"):
+        load(tmp_path / "empty")
+    with pytest.raises(run.InputError, match="no utterance .* has both"):
+        load(_excluded_corpus(tmp_path / "excluded"))
+    fs = simulate_feature_set(0, num_utterances=40, median_s=1.0)  # 10 speakers, 5 sessions
+    job = Job(eval=pconfig.EvalConfig(num_folds=7))  # more folds than sessions: by speaker
+    run.check_data(job, fs, validation=True, folds=True)
+    job = Job(eval=pconfig.EvalConfig(num_folds=11))  # more folds than speakers
+    with pytest.raises(run.InputError, match="eval.num_folds=11: .* need >= 11 speakers"):
+        run.check_data(job, fs, validation=True, folds=True)
+    one = fs.subset([i for i, s in enumerate(fs.speakers) if s == fs.speakers[0]])
+    with pytest.raises(run.InputError, match="validation split .* >= 2 speakers"):
+        run.check_data(job, one, validation=True, folds=False)
 
 
 def test_folds_are_speaker_and_session_disjoint_and_normalised_on_train():
@@ -151,15 +217,26 @@ def test_select_from_grid_prefers_the_best_cell():
 
 
 def _app(name, *args, timeout=600):
+    """Run an app; on a timeout kill its whole process group (launchers' workers too)."""
     env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONUNBUFFERED="1")
-    return subprocess.run(
+    proc = subprocess.Popen(
         [sys.executable, str(ROOT / "experiments" / f"{name}.py"), *args],
-        capture_output=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
-        timeout=timeout,
         env=env,
         cwd=ROOT,
+        start_new_session=True,
     )
+    try:
+        stdout, stderr = proc.communicate(timeout=timeout)
+    finally:  # nothing of the app outlives the test, even after a timeout
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.wait()
+    return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
 
 
 METRICS = {
@@ -177,12 +254,22 @@ METRICS = {
 }
 
 
-@pytest.mark.slow
-def test_tiny_reproduce_end_to_end(tmp_path):
-    out = tmp_path / "run"
-    cache = f"paths.cache_dir={ROOT / '.cache' / 'hmjax-tests'}"
-    proc = _app("reproduce", *TINY, "grid=true", f"paths.output_dir={out}", cache)
+CACHE = f"paths.cache_dir={ROOT / '.cache' / 'hmjax-tests'}"
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """The tiny experiment with its grid, run once: its output folder (tests copy it
+    before changing anything)."""
+    out = tmp_path_factory.mktemp("tiny") / "run"
+    proc = _app("reproduce", *TINY, "grid=true", f"paths.output_dir={out}", CACHE)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return out
+
+
+@pytest.mark.slow
+def test_tiny_reproduce_end_to_end(tiny_run):
+    out = tiny_run
     parts = sorted((out / "results").glob("stage=*/part-*.parquet"))
     assert {p.parent.name for p in parts} == {"stage=cv", "stage=grid"}
     assert len([p for p in parts if p.parent.name == "stage=cv"]) == 2  # one per fold
@@ -203,8 +290,8 @@ def test_tiny_reproduce_end_to_end(tmp_path):
         assert c in table
     assert (out / "figures" / "figure2.png").stat().st_size > 10_000
     assert (out / "figures" / "trajectories.png").stat().st_size > 10_000
-    # A rerun overwrites its parts: same number of rows, no duplicates.
-    proc = _app("reproduce", *TINY, f"paths.output_dir={out}", cache)
+    # A rerun that recomputes replaces its parts: same number of rows, no duplicates.
+    proc = _app("reproduce", *TINY, "resume=false", f"paths.output_dir={out}", CACHE)
     assert proc.returncode == 0, proc.stderr[-3000:]
     again = pd.read_parquet(out / "results.parquet")
     assert len(again) == len(rows)
@@ -215,7 +302,6 @@ def test_joblib_multirun_two_jobs_and_a_failed_job_keeps_the_others(tmp_path):
     if _plugin_missing("joblib"):
         pytest.skip("hydra-joblib-launcher not installed")
     out = tmp_path / "sweep"
-    cache = f"paths.cache_dir={ROOT / '.cache' / 'hmjax-tests'}"
     tiny = [o for o in TINY if not o.startswith("model.num_states")]
     proc = _app(
         "sweep",
@@ -224,7 +310,7 @@ def test_joblib_multirun_two_jobs_and_a_failed_job_keeps_the_others(tmp_path):
         "model.num_states=3,4",
         *tiny,
         f"paths.output_dir={out}",
-        cache,
+        CACHE,
     )
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     parts = sorted((out / "results" / "stage=grid").glob("part-*.parquet"))
@@ -234,7 +320,7 @@ def test_joblib_multirun_two_jobs_and_a_failed_job_keeps_the_others(tmp_path):
     assert set(rows.condition) == {"M1", "C2", "C3-1", "C3-2"}  # eval.grid_conditions
     before = {p.name: p.stat().st_mtime_ns for p in parts}
     # A job that fails (more states than frames) records its error and leaves the parts.
-    proc = _app("sweep", "-m", "model.num_states=100000", *tiny, f"paths.output_dir={out}", cache)
+    proc = _app("sweep", "-m", "model.num_states=100000", *tiny, f"paths.output_dir={out}", CACHE)
     assert proc.returncode != 0
     after = {
         p.name: p.stat().st_mtime_ns
@@ -243,6 +329,190 @@ def test_joblib_multirun_two_jobs_and_a_failed_job_keeps_the_others(tmp_path):
     assert after == before
     notes = list((out / "results" / "_failed").glob("*.json"))
     assert len(notes) == 1 and "K100000" in notes[0].name
+
+
+@pytest.mark.parametrize(
+    "case,message",
+    [
+        (["data=folder", "data.root=/nonexistent/corpus"], "no such corpus folder"),
+        (["train.num_iters=-1"], "train.num_iters must be >= 1, got -1"),
+        (["eval.num_folds=20"], "eval.num_folds=20: 20 speaker-disjoint folds need >= 20"),
+    ],
+)
+def test_bad_input_ends_with_one_message_and_a_nonzero_exit(tmp_path, case, message):
+    tiny = [o for o in TINY if not (case[0].startswith("data") and o.startswith("data"))]
+    proc = _app("reproduce", *tiny, *case, f"paths.output_dir={tmp_path}", timeout=120)
+    assert proc.returncode == 1
+    assert message in proc.stderr and "Traceback" not in proc.stderr, proc.stderr[-3000:]
+    assert not (tmp_path / "results").exists()  # nothing ran
+
+
+@pytest.mark.slow
+def test_a_bad_unit_is_reported_at_the_end_and_the_batch_goes_on(tmp_path):
+    out = tmp_path / "run"
+    tiny = [o for o in TINY if not o.startswith("model.grid_states")]
+    args = [*tiny, "grid=true", "model.grid_states=[100000,3]", f"paths.output_dir={out}", CACHE]
+    proc = _app("reproduce", *args)
+    assert proc.returncode == 1
+    bad = "grid-validation-K100000-"
+    assert "reproduce: 1 unit(s) failed" in proc.stderr, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert bad in proc.stderr and "exceeds the number of frames" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    parts = sorted(p.name for p in (out / "results").glob("stage=*/part-*.parquet"))
+    assert len(parts) == 3 and sum("-K3-" in p for p in parts) == 1  # K=3 and both folds
+    notes = [n.name for n in (out / "results" / "_failed").glob("*.json")]
+    assert len(notes) == 1 and notes[0].startswith(bad)
+    rows = pd.read_parquet(out / "results.parquet")
+    assert set(rows[rows.stage == "grid"].num_states) == {3} and set(rows.fold) >= {0, 1}
+    # Resuming retries only the failed unit (it fails again) and keeps the rest.
+    before = {n: m for n, (m, _) in _parts(out).items()}
+    proc = _app("reproduce", *args)
+    assert proc.returncode == 1 and "resume: 1 of 2 grid unit(s)" in proc.stdout
+    assert "resume: 2 of 2 cv unit(s)" in proc.stdout
+    assert {n: m for n, (m, _) in _parts(out).items()} == before
+
+
+# ---- resuming a killed run ------------------------------------------------------------
+
+KEY = [
+    "stage",
+    "condition",
+    "fold",
+    "split",
+    "num_states",
+    "iteration",
+    "metric",
+    "level",
+    "utterance",
+    "voice",
+    "config_hash",
+]
+
+
+def _parts(out):
+    """part file name -> (mtime_ns, bytes)"""
+    return {
+        p.name: (p.stat().st_mtime_ns, p.read_bytes())
+        for p in sorted((out / "results").glob("stage=*/part-*.parquet"))
+    }
+
+
+def _merged(out):
+    rows = pd.read_parquet(out / "results.parquet")
+    assert not rows.duplicated(KEY).any()
+    return rows.sort_values(KEY, ignore_index=True)
+
+
+def _reproduce(out, *args):
+    proc = _app("reproduce", *TINY, "grid=true", f"paths.output_dir={out}", CACHE, *args)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    return proc.stdout
+
+
+@pytest.mark.slow
+def test_a_rerun_skips_finished_parts_and_redoes_broken_ones(tiny_run, tmp_path):
+    out = tmp_path / "run"
+    shutil.copytree(tiny_run, out)
+    parts, rows = _parts(out), _merged(out)
+    assert len(parts) == 4  # grid K=3, 4; CV folds 0, 1
+
+    # Everything finished: nothing recomputed or rewritten, the same results.
+    text = _reproduce(out)
+    assert "resume: 2 of 2 grid unit(s)" in text and "resume: 2 of 2 cv unit(s)" in text
+    assert _parts(out) == parts
+    pd.testing.assert_frame_equal(_merged(out), rows)
+
+    # A deleted part and a truncated one are recomputed (with a message), only those.
+    cv1 = next(n for n in parts if n.startswith("part-cv-fold1-"))
+    k4 = next(n for n in parts if "-K4-" in n)
+    (out / "results" / "stage=cv" / cv1).unlink()
+    (out / "results" / "stage=grid" / k4).write_bytes(parts[k4][1][:200])
+    text = _reproduce(out)
+    assert f"resume: recomputing grid/{k4[5:-8]}: unreadable parquet part" in text
+    assert "resume: 1 of 2 grid unit(s)" in text and "resume: 1 of 2 cv unit(s)" in text
+    again = _parts(out)
+    assert sorted(n for n in parts if again[n] != parts[n]) == sorted([cv1, k4])
+    pd.testing.assert_frame_equal(_merged(out), rows)
+
+    # A setting in the config hash: its units run, beside the old parts (kept).
+    assert "resume: 0 of 2 cv unit(s)" in _reproduce(out, "grid=false", "eval.seed=1")
+    now = _parts(out)
+    assert len(now) == 6 and {n: now[n] for n in again} == again
+    assert _merged(out).config_hash.nunique() == 3  # grid, cv, cv with eval.seed=1
+
+    # resume=false recomputes every unit.
+    _reproduce(out, "resume=false")
+    last = _parts(out)
+    assert all(last[n][0] != again[n][0] for n in again)
+    merged = _merged(out)
+    pd.testing.assert_frame_equal(
+        merged[merged.config_hash.isin(set(rows.config_hash))].reset_index(drop=True), rows
+    )
+
+
+@pytest.mark.slow
+def test_an_interrupted_run_resumes_where_it_stopped(tiny_run, tmp_path):
+    out = tmp_path / "run"
+    args = [*TINY, "grid=true", f"paths.output_dir={out}", CACHE]
+    env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, str(ROOT / "experiments" / "reproduce.py"), *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=env,
+        cwd=ROOT,
+    )
+    try:
+        while proc.poll() is None and not list(out.glob("results/stage=*/part-*.parquet")):
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)  # Ctrl-C after the first part
+        proc.wait(timeout=300)
+    finally:
+        proc.kill()
+        proc.wait()
+    kept = _parts(out)
+    if proc.returncode == 0 or len(kept) == 4:
+        pytest.skip("the run finished before the interrupt")
+    assert not list(out.glob("results/**/.*.tmp"))  # no half-written part left visible
+    text = _reproduce(out)
+    for stage in ("grid", "cv"):
+        done = sum(n.startswith(f"part-{stage}-") for n in kept)
+        assert f"resume: {done} of 2 {stage} unit(s)" in text
+    parts = _parts(out)
+    assert len(parts) == 4 and {n: parts[n] for n in kept} == kept
+    # The same rows as a run that was never interrupted, none twice.
+    pd.testing.assert_frame_equal(_merged(out), _merged(tiny_run))
+
+
+@pytest.mark.slow
+def test_submitit_local_sweep_writes_the_parts_of_the_basic_launcher(tmp_path):
+    if _plugin_missing("submitit_local"):
+        pytest.skip("hydra-submitit-launcher not installed")
+    tiny = [o for o in TINY if not o.startswith("model.num_states")]
+    sweep = ["-m", "model.num_states=3,4", *tiny, CACHE, "launcher.host_devices=1"]
+    local, basic = tmp_path / "local", tmp_path / "basic"
+    proc = _app(
+        "sweep",
+        *sweep,
+        "launcher=submitit_local",
+        "hydra.launcher.timeout_min=4",  # submitit's own limit on each job
+        f"paths.output_dir={local}",
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    # Two real submitit jobs (their own processes, pickled results) ran.
+    assert len(list(local.glob("hydra/multirun-*/.submitit/*/*_result.pkl"))) == 2
+    proc = _app("sweep", *sweep, f"paths.output_dir={basic}", timeout=300)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+
+    def rows(out):
+        parts = sorted((out / "results" / "stage=grid").glob("part-*.parquet"))
+        frame = pd.concat([pd.read_parquet(p) for p in parts]).drop(columns="job")
+        return [p.name for p in parts], frame.sort_values(KEY[1:], ignore_index=True)
+
+    (names, got), (expected_names, expected) = rows(local), rows(basic)
+    assert names == expected_names and len(names) == 2
+    pd.testing.assert_frame_equal(got, expected)
 
 
 def test_scorer_equals_the_metric_functions(rng):

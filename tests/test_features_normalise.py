@@ -114,3 +114,107 @@ def test_bad_fits():
         fit_speaker_normaliser([], [])
     with pytest.raises(ValueError, match="group labels"):
         fit_speaker_normaliser([np.zeros((3, 6))], ["a", "b"])
+
+
+# ---- bad input -------------------------------------------------------------------------
+# Every refusal is a ValueError naming the utterance (index and group) or the statistic.
+
+_X = np.random.default_rng(0).normal(size=(50, 6))
+
+
+@pytest.mark.parametrize(
+    "features, speakers, message",
+    [
+        ([], [], "no training utterances"),
+        ([np.zeros((0, 6))], ["a"], "speaker 'a': no frames"),
+        ([_X, np.zeros((0, 6))], ["a", "b"], "speaker 'b': no frames"),
+        ([_X, np.r_[_X, np.full((1, 6), np.nan)]], ["a", "b"], r"utterance 1 \('b'\): holds NaN"),
+        ([np.r_[_X, np.full((1, 6), np.inf)]], ["a"], r"utterance 0 \('a'\): holds NaN or inf"),
+        ([_X * 1e300], ["a"], "overflows: feature values too large"),
+        ([_X[:, 0]], ["a"], r"expected \(T, 6\) numbers, got float64 \(50,\)"),
+        ([_X[None]], ["a"], r"expected \(T, 6\) numbers, got float64 \(1, 50, 6\)"),
+        ([_X, _X[:, :5]], ["a", "b"], r"utterance 1 \('b'\): expected \(T, 6\)"),
+        ([np.array([["a"] * 6])], ["a"], "expected .* numbers, got <U1"),
+        ([None], ["a"], "expected .* numbers, got object"),
+        ([[[1.0] * 6, [1.0]]], ["a"], "utterance 0"),  # ragged
+        ([_X], ["a", "b"], "1 feature arrays but 2 group labels"),
+    ],
+)
+def test_bad_speaker_fits(features, speakers, message):
+    with pytest.raises(ValueError, match=message):
+        fit_speaker_normaliser(features, speakers)
+
+
+def test_documented_finite_fits():
+    # Constant or tiny features are left unscaled; extreme finite values still fit.
+    for x in (np.ones((50, 6)), _X * 1e-30):
+        norm = fit_speaker_normaliser([x], ["a"])
+        np.testing.assert_array_equal(norm.global_std, 1.0)
+        assert np.isfinite(norm.apply(x, "a")).all()
+    big = fit_speaker_normaliser([_X * 1e30], ["a"])
+    np.testing.assert_allclose(big.apply(_X * 1e30, "a").std(axis=0), 1.0)
+
+
+def test_bad_apply_and_with_group():
+    norm = fit_speaker_normaliser([_X], ["a"])
+    for bad, message in [
+        (_X[:, :5], r"features of 'a': expected \(T, 6\)"),
+        (_X[0], r"expected \(T, 6\) numbers, got float64 \(6,\)"),
+        (np.full((2, 6), np.nan), "holds NaN"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            norm.apply(bad, "a")
+    with pytest.raises(ValueError, match="group 'b': no frames"):
+        norm.with_group("b", [])
+    with pytest.raises(ValueError, match="group 'b': holds NaN"):
+        norm.with_group("b", [np.full((3, 6), np.nan)])
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"mode": "other"}, "mode must be 'speaker' or 'synthetic'"),
+        ({"global_std": [float("nan")] * 6}, "global_std must be positive and finite"),
+        ({"scales": {"a": [0.0] * 6}}, r"scales\['a'\] must be positive"),
+        ({"scales": {"a": [1.0] * 5}}, r"scales\['a'\] must be 6 numbers"),
+        ({"offsets": {"a": [float("inf")] * 6}}, r"offsets\['a'\] must be finite"),
+        ({"offsets": {"b": [0.0] * 6}}, "offsets and scales name different groups"),
+        ({"offsets": None}, "bad speech normaliser dict"),
+        ({"global_std": "x"}, "bad speech normaliser dict"),
+    ],
+)
+def test_bad_stored_normaliser(change, message):
+    data = {**fit_speaker_normaliser([_X], ["a"]).to_dict(), **change}
+    with pytest.raises(ValueError, match=message):
+        SpeechNormaliser.from_dict(data)
+
+
+def test_bad_stored_normaliser_text():
+    data = fit_speaker_normaliser([_X], ["a"]).to_dict()
+    del data["mode"]
+    with pytest.raises(ValueError, match="bad speech normaliser dict .*KeyError.*mode"):
+        SpeechNormaliser.from_dict(data)
+    with pytest.raises(ValueError, match="not a speech normaliser dict"):
+        SpeechNormaliser.from_dict([1, 2])
+    with pytest.raises(ValueError, match="does not parse"):
+        SpeechNormaliser.from_json("{not json")
+
+
+def test_bad_synthetic_fits():
+    natural = fit_speaker_normaliser([_X], ["a"])
+    cases = [
+        (([_X], ["v"], natural, [], []), "no neutral natural utterances"),
+        (([_X], ["v"], natural, [_X], ["zz"]), r"neutral speakers \['zz'\] have no statistics"),
+        (([], [], natural, [_X], ["a"]), "no synthetic utterances"),
+        (
+            ([np.full((5, 6), np.nan)], ["v"], natural, [_X], ["a"]),
+            r"synthetic utterance 0 \('v'\): holds NaN",
+        ),
+        (([_X], ["v"], natural, [_X[:, :2]], ["a"]), r"neutral natural utterance 0 \('a'\)"),
+    ]
+    for args, message in cases:
+        with pytest.raises(ValueError, match=message):
+            fit_synthetic_normaliser(*args)
+    # Constant neutral speech: its std is left at 1, the fit stays finite.
+    syn = fit_synthetic_normaliser([_X], ["v"], natural, [np.ones((5, 6))], ["a"])
+    assert np.isfinite(syn.apply(_X, "v")).all()

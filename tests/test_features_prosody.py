@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import parselmouth
 import pytest
 from corpus_fixtures import SR, harmonic, vibrato
 
-from hmjax.features import BadInputError, frame_count, prosody
+from hmjax.features import BadInputError, ProsodyConfig, frame_count, prosody
+from hmjax.features.prosody import MIN_SAMPLE_RATE, check_audio, min_duration_s
 
 
 def _interior(times, duration, margin=0.05):
@@ -180,3 +183,148 @@ def test_no_voiced_frame_is_reported():
     # Very strict voicing threshold: Praat finds no voiced frame in noise.
     with pytest.raises(BadInputError, match="no voiced frame"):
         prosody(noise, SR, voicing_threshold=0.99)
+
+
+# ---- bad input -------------------------------------------------------------------------
+# Every refusal is a BadInputError (a ValueError) that names the argument and, when given,
+# the source; the documented finite results are checked as such.
+
+
+@pytest.mark.parametrize(
+    "sample_rate, message",
+    [
+        (0, "sample_rate must be a positive whole number, got 0"),
+        (float("nan"), "sample_rate must be a positive whole number, got nan"),
+        (-16000, "sample_rate must be a positive whole number"),
+        (float("inf"), "sample_rate must be a positive whole number"),
+        (16000.5, "sample_rate must be a positive whole number"),
+        ("16000", "sample_rate must be a positive whole number, got '16000'"),
+        (None, "sample_rate must be a positive whole number, got None"),
+        (True, "sample_rate must be a positive whole number, got True"),
+        (1, "sample rate 1 Hz is below the 8000 Hz"),
+        (4000, "sample rate 4000 Hz is below the 8000 Hz"),
+        (1e30, "audio too short for Praat"),
+    ],
+)
+def test_bad_sample_rate_is_named(sample_rate, message):
+    x, _ = harmonic(150.0, 0.5)
+    with pytest.raises(BadInputError, match=re.escape(message)) as err:
+        prosody(x, sample_rate, source="clip.wav")
+    assert isinstance(err.value, ValueError) and str(err.value).startswith("clip.wav: ")
+
+
+def test_sample_rate_limits_follow_the_pitch_ceiling():
+    assert MIN_SAMPLE_RATE == 8000
+    x8k, _ = harmonic(150.0, 0.5, sr=8000)
+    assert np.isfinite(prosody(x8k, 8000)["speech"]).all()
+    assert np.isfinite(prosody(x8k, 8000.0)["speech"]).all()  # integer-valued float
+    with pytest.raises(BadInputError, match=r"below the 10000 Hz .*\(pitch ceiling 5000 Hz\)"):
+        prosody(x8k, 8000, pitch_ceiling=5000.0)
+
+
+@pytest.mark.parametrize(
+    "fps", [0, -1, float("nan"), float("inf"), 1e6, "120", None, True], ids=repr
+)
+def test_bad_fps_is_named(fps):
+    x, _ = harmonic(150.0, 0.5)
+    with pytest.raises(BadInputError, match=r"fps must be in \(0, 1000\]"):
+        prosody(x, SR, fps=fps)
+
+
+@pytest.mark.parametrize(
+    "num_frames, message",
+    [
+        (0, "num_frames must be a positive whole number"),
+        (-1, "num_frames must be a positive whole number"),
+        (1.5, "num_frames must be a positive whole number"),
+        (float("nan"), "num_frames must be a positive whole number"),
+        ("5", "num_frames must be a positive whole number"),
+        (True, "num_frames must be a positive whole number"),
+        (10**9, "runs more than 1 s past the audio (60 frames at 120 fps)"),
+        (60 + 121, "runs more than 1 s past the audio"),
+    ],
+)
+def test_bad_num_frames_is_named(num_frames, message):
+    x, _ = harmonic(150.0, 0.5)  # 60 frames
+    with pytest.raises(BadInputError, match=re.escape(message)):
+        prosody(x, SR, num_frames)
+
+
+def test_num_frames_may_pad_one_second_and_float_counts_are_whole():
+    x, _ = harmonic(150.0, 0.5)
+    assert prosody(x, SR, 60 + 120)["speech"].shape == (180, 6)
+    assert prosody(x, SR, 40.0)["speech"].shape == (40, 6)
+
+
+def _ragged():
+    return [[0.1, 0.2], [0.3]]
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda x: np.array(["a"] * x.size), "must hold real numbers, got dtype <U1"),
+        (lambda x: np.array([object()] * 10), "must hold real numbers, got dtype object"),
+        (lambda x: x > 0, "must hold real numbers, got dtype bool"),
+        (lambda x: x.astype(complex), "must hold real numbers, got dtype complex128"),
+        (lambda x: np.float64(0.5), r"must be 1-D \(mono\), got shape \(\)"),
+        (lambda x: x[:, None], r"must be 1-D \(mono\), got shape \(8000, 1\)"),
+        (lambda x: np.stack([x, x], axis=1), "must be 1-D"),
+        (lambda x: _ragged(), "waveform"),
+        (lambda x: x * 1e30, r"samples up to 4\.\d+e\+29: not audio"),
+        (lambda x: x * 1e300, "not audio"),
+        (lambda x: np.r_[x, np.inf], "NaN or infinite"),
+        (lambda x: np.r_[x, np.nan], "NaN or infinite"),
+        (lambda x: np.zeros_like(x), "all zeros"),
+        (lambda x: np.zeros(SR, dtype=np.int16), "all zeros"),
+        (lambda x: np.full(SR, 128, dtype=np.uint8), "all zeros"),  # unsigned PCM midpoint
+        (lambda x: x[:0], "empty audio"),
+        (lambda x: x[:1], r"too short for Praat \(0\.000 s < 0\.057 s\)"),
+        (lambda x: x[:800], r"too short for Praat \(0\.050 s"),
+        (lambda x: np.full(x.size, 0.5), "no voiced frame"),  # DC: no periodicity
+        (lambda x: x * 1e-300, "no voiced frame"),  # below Praat's silence threshold
+    ],
+)
+def test_bad_waveforms_name_the_source(make, message):
+    x, _ = harmonic(150.0, 0.5)
+    with pytest.raises(BadInputError, match=message) as err:
+        prosody(make(x), SR, source="clip.wav")
+    assert str(err.value).startswith("clip.wav: ")
+
+
+def test_finite_results_for_other_numeric_waveforms():
+    x, _ = harmonic(150.0, 0.5)
+    reference = prosody(x, SR)["speech"]
+    np.testing.assert_allclose(prosody(list(x), SR)["speech"], reference)
+    assert np.isfinite(prosody(x.astype(np.float32), SR)["speech"]).all()
+    # Unsigned 8-bit PCM is centred on 128 and scaled like the float signal it encodes.
+    pcm = np.clip(np.round(x * 128 + 128), 0, 255).astype(np.uint8)
+    np.testing.assert_array_equal(
+        prosody(pcm, SR)["speech"], prosody((pcm.astype(np.float64) - 128) / 128, SR)["speech"]
+    )
+    # Float samples beyond [-1, 1] (e.g. unscaled 16-bit PCM) are still audio: finite.
+    assert np.isfinite(prosody(x * 32768.0, SR)["speech"]).all()
+
+
+def test_check_audio_is_the_one_length_and_rate_rule():
+    x, _ = harmonic(150.0, 0.5)
+    out, rate = check_audio(np.round(x * 32767).astype(np.int16), 16000.0)
+    assert out.dtype == np.float64 and rate == 16000 and isinstance(rate, int)
+    assert min_duration_s() == pytest.approx(3 / 75 + 1 / 60)
+    shortest = int(np.ceil(min_duration_s() * SR))
+    check_audio(x[:shortest], SR)
+    with pytest.raises(BadInputError, match="too short") as err:
+        check_audio(x[: shortest - 1], SR, source="a.wav")
+    assert err.value.path.name == "a.wav"
+    # A lower pitch floor means a longer window: the limit follows the config.
+    with pytest.raises(BadInputError, match="too short"):
+        check_audio(x[:shortest], SR, ProsodyConfig(pitch_floor=50.0))
+
+
+@pytest.mark.parametrize(
+    "option", [{"time_step": 0.0}, {"time_step": float("nan")}, {"pitch_ceiling": float("inf")}]
+)
+def test_bad_praat_options(option):
+    x, _ = harmonic(150.0, 0.5)
+    with pytest.raises(ValueError):
+        prosody(x, SR, **option)

@@ -107,3 +107,20 @@ def test_missing_columns_and_job_ids(tmp_path):
     a = results.job_id({"fold": 1, "K": 4})
     assert a == results.job_id({"K": 4, "fold": 1}) != results.job_id({"fold": 2, "K": 4})
     assert "/" not in results.job_id("model.num_states=4/eval.fold=0")
+
+
+def test_check_part_accepts_only_complete_parts_of_the_same_config(tmp_path):
+    check = lambda job, chash="h1": results.check_part(tmp_path, "cv", job, chash)
+    assert check("a") == results.PartCheck(False, "missing")
+    path = results.write_part(
+        _rows(), tmp_path, stage="cv", job="a", config_hash="h1", code_version="v1"
+    )
+    assert check("a") == results.PartCheck(True, "", ("v1",))
+    assert not check("a", "h2").done and "h2" in check("a", "h2").reason
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])  # truncated (a copy cut short, a full disk)
+    assert not check("a").done and check("a").reason.startswith("unreadable")
+    path.write_bytes(b"PAR1" + bytes(100) + b"PAR1")  # corrupt
+    assert not check("a").done and check("a").reason.startswith("unreadable")
+    results.write_part(_rows(0), tmp_path, stage="cv", job="a", config_hash="h1")
+    assert check("a") == results.PartCheck(False, "no rows")

@@ -1,6 +1,8 @@
 # @package _global_
-# A Ray cluster (pip install 'hmjax[cluster]': hydra-ray-launcher 1.2.2, ray 2.61; ray
-# needs cloudpickle < 3). Uses a running cluster (`ray start --head` / RAY_ADDRESS).
+# A Ray cluster (pip install 'hmjax[cluster]': hydra-ray-launcher 1.2.2, ray 2.61).
+# hydra-ray-launcher 1.2.2 needs cloudpickle < 3, so joblib <= 1.5: it cannot join the dev
+# environment (constraints.txt: joblib 1.6.0, cloudpickle 3.1.3); use its own environment.
+# Uses a running cluster (`ray start --head` / RAY_ADDRESS).
 defaults:
   - override /hydra/launcher: ray
 

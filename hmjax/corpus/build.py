@@ -7,6 +7,8 @@ its report. Nothing is dropped silently: each candidate ends up kept or excluded
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,16 +21,23 @@ from hmjax.features.audio import read_wav
 from hmjax.features.errors import BadInputError
 from hmjax.features.headmotion import HEAD_FPS, load_head
 from hmjax.features.parallel import parallel_map
-from hmjax.features.prosody import frame_count
+from hmjax.features.prosody import check_audio, frame_count
 
-__all__ = ["DEFAULT_MAX_LENGTH_MISMATCH_S", "Candidate", "build_corpus", "check_candidate"]
+__all__ = [
+    "DEFAULT_MAX_LENGTH_MISMATCH_S",
+    "Candidate",
+    "build_corpus",
+    "check_candidate",
+    "check_seconds",
+]
 
 DEFAULT_MAX_LENGTH_MISMATCH_S = 0.1
 
 
 @dataclass(frozen=True)
 class Candidate:
-    """An utterance before its files are checked (all fields of :class:`Utterance`)."""
+    """An utterance before its files are checked (the fields of :class:`Utterance`, and the
+    word alignment file ``words_path`` that errors about ``words`` name)."""
 
     id: str
     speaker: str
@@ -41,6 +50,15 @@ class Candidate:
     head_path: Path
     head_format: str
     head_options: Mapping[str, Any] = field(default_factory=dict)
+    words_path: Path | None = None
+
+
+def check_seconds(**tolerances: float) -> None:
+    """Refuse a negative, NaN or infinite tolerance (ValueError) before reading any file."""
+    for name, value in tolerances.items():
+        ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+        if not ok or not 0 <= value < math.inf:
+            raise ValueError(f"{name} must be a finite number of seconds >= 0, got {value!r}")
 
 
 def check_candidate(
@@ -48,15 +66,26 @@ def check_candidate(
 ) -> tuple[np.ndarray, int]:
     """Read and check a candidate's audio and motion; return ``(head, num_frames)``.
 
-    Audio and motion lengths may differ by up to ``max_length_mismatch_s``; both are then
-    trimmed to the shorter (``head`` is already trimmed).
+    The audio must pass :func:`hmjax.features.prosody.check_audio` (the check feature
+    extraction makes, with the default Praat settings), so an utterance too short or at too
+    low a sample rate for F0 analysis is excluded here. Audio and motion lengths may differ
+    by up to ``max_length_mismatch_s``; both are then trimmed to the shorter (``head`` is
+    already trimmed). Words must lie inside the audio, within the same tolerance.
 
     Raises:
-        BadInputError: bad audio, bad motion, or a length mismatch beyond the tolerance.
+        BadInputError: bad audio, bad motion, words outside the audio, or a length mismatch
+            beyond the tolerance.
     """
-    waveform, sample_rate = read_wav(candidate.wav_path)
-    head = load_head(candidate.head_path, candidate.head_format, **candidate.head_options).angles
+    waveform, sample_rate = check_audio(*read_wav(candidate.wav_path), source=candidate.wav_path)
     audio_s = waveform.size / sample_rate
+    for word in candidate.words:
+        if not 0 <= word.start_s < word.end_s <= audio_s + max_length_mismatch_s + 1e-9:
+            raise BadInputError(
+                candidate.words_path or candidate.wav_path,
+                f"word {word.word!r} at {word.start_s:.3f}-{word.end_s:.3f} s is not inside "
+                f"the audio (0-{audio_s:.3f} s)",
+            )
+    head = load_head(candidate.head_path, candidate.head_format, **candidate.head_options).angles
     motion_s = head.shape[0] / HEAD_FPS
     if abs(audio_s - motion_s) > max_length_mismatch_s + 1e-9:
         raise BadInputError(
@@ -88,6 +117,7 @@ def build_corpus(
     keep_head: bool = True,
 ) -> Corpus:
     """Check every candidate; keep the good ones (in order), report the others."""
+    check_seconds(max_length_mismatch_s=max_length_mismatch_s)
     results: list[Any] = [None] * len(candidates)
     jobs = [(c, max_length_mismatch_s) for c in candidates]
     for i, result in parallel_map(

@@ -30,7 +30,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Load, print the summary; exit 0 when at least one utterance is kept."""
+    """Load, print the summary; exit 0 when at least one utterance is kept.
+
+    Exit status 2, with one line on stderr, for a missing directory or exclusion list, a bad
+    option value, or a manifest that cannot be written; bad files in the corpus are never
+    fatal (they are listed as excluded).
+    """
     from hmjax.corpus.folder import load_folder
     from hmjax.corpus.iemocap import load_iemocap
 
@@ -52,12 +57,16 @@ def run(args: argparse.Namespace) -> int:
             corpus = load_iemocap(root, args.sessions, exclude=args.exclude, **common)
         else:
             corpus = load_folder(root, **common)
-    except FileNotFoundError as err:
+    except (FileNotFoundError, ValueError) as err:
         print(f"hmjax corpus info: {err}", file=sys.stderr)
         return 2
     print(f"{root} ({layout} layout)")
     print(corpus.summary(max_lines=args.max_lines))
     if args.manifest is not None:
-        corpus.to_parquet(args.manifest)
+        try:
+            corpus.to_parquet(args.manifest)
+        except OSError as err:
+            print(f"hmjax corpus info: cannot write the manifest: {err}", file=sys.stderr)
+            return 2
         print(f"manifest: {args.manifest}")
     return 0 if len(corpus) else 1

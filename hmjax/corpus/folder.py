@@ -16,7 +16,12 @@ from typing import Any
 
 import pandas as pd
 
-from hmjax.corpus.build import DEFAULT_MAX_LENGTH_MISMATCH_S, Candidate, build_corpus
+from hmjax.corpus.build import (
+    DEFAULT_MAX_LENGTH_MISMATCH_S,
+    Candidate,
+    build_corpus,
+    check_seconds,
+)
 from hmjax.corpus.records import Corpus, Exclusion, Word, exclusion_from_error
 from hmjax.features.errors import BadInputError
 from hmjax.features.headmotion import DEFAULT_MAX_GAP_S
@@ -108,10 +113,19 @@ def load_folder(
         num_workers: processes reading files (``None``: all cores).
         progress: show a progress bar.
         keep_head: keep head arrays in memory (else they reload lazily).
+
+    Returns:
+        The corpus, by name, with ``corpus.excluded`` listing every file left out and why
+        (a bad file never stops the others).
+
+    Raises:
+        FileNotFoundError: ``root`` is not a directory.
+        ValueError: a negative or NaN tolerance.
     """
     root = Path(root)
     if not root.is_dir():
         raise FileNotFoundError(f"{root}: corpus folder not found")
+    check_seconds(max_gap_s=max_gap_s, max_length_mismatch_s=max_length_mismatch_s)
     report: list[Exclusion] = []
     if speakers is None:
         speakers = {}
@@ -159,7 +173,11 @@ def load_folder(
             report.append(Exclusion(name, f"missing file [{grid}]"))
             continue
         text_file = root / f"{name}.txt"
-        transcript = text_file.read_text(errors="replace").strip() if text_file.is_file() else ""
+        try:
+            transcript = text_file.read_text(errors="replace").strip() if text_file.exists() else ""
+        except OSError as err:
+            report.append(Exclusion(name, f"unreadable transcript ({err.strerror}) [{text_file}]"))
+            continue
         if not transcript and words:
             transcript = " ".join(w.word for w in words)
         meta = speakers.get(name, {})
@@ -176,6 +194,7 @@ def load_folder(
                 head_path=head_path,
                 head_format=fmt,
                 head_options=options,
+                words_path=grid if words else None,
             )
         )
     return build_corpus(

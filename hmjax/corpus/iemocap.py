@@ -22,7 +22,12 @@ import re
 from collections.abc import Iterable
 from pathlib import Path
 
-from hmjax.corpus.build import DEFAULT_MAX_LENGTH_MISMATCH_S, Candidate, build_corpus
+from hmjax.corpus.build import (
+    DEFAULT_MAX_LENGTH_MISMATCH_S,
+    Candidate,
+    build_corpus,
+    check_seconds,
+)
 from hmjax.corpus.records import Corpus, Exclusion, Word, exclusion_from_error
 from hmjax.features.errors import BadInputError
 from hmjax.features.headmotion import DEFAULT_MAX_GAP_S
@@ -49,7 +54,7 @@ def read_wdseg(path: str | Path) -> tuple[Word, ...]:
     variants ``WORD(2)`` become ``WORD``.
 
     Raises:
-        BadInputError: missing/unreadable file or no word in it.
+        BadInputError: missing/unreadable file, a word ending before it starts, or no word.
     """
     path = Path(path)
     if not path.is_file():
@@ -59,26 +64,31 @@ def read_wdseg(path: str | Path) -> tuple[Word, ...]:
     except OSError as err:
         raise BadInputError(path, f"unreadable word segmentation ({err})") from err
     words = []
-    for line in lines:
+    for number, line in enumerate(lines, start=1):
         parts = line.split()
         if len(parts) < 4 or not (parts[0].isdigit() and parts[1].isdigit()):
             continue  # header, "Total score" line, blank lines
         token = parts[3]
         if _NON_WORD.match(token):
             continue
+        start, end = int(parts[0]), int(parts[1])
+        if end < start:
+            raise BadInputError(path, f"word {token!r} ends before it starts (line {number})")
         word = re.sub(r"\(\d+\)$", "", token)
-        words.append(
-            Word(word, int(parts[0]) * _WDSEG_FRAME_S, (int(parts[1]) + 1) * _WDSEG_FRAME_S)
-        )
+        words.append(Word(word, start * _WDSEG_FRAME_S, (end + 1) * _WDSEG_FRAME_S))
     if not words:
         raise BadInputError(path, "no words in the forced alignment")
     return tuple(words)
 
 
 def read_transcriptions(path: str | Path) -> dict[str, str]:
-    """``utterance id -> text`` from a dialog transcription (``UTT [start-end]: text``)."""
+    """``utterance id -> text`` from a dialog transcription (``UTT [start-end]: text``).
+
+    Raises:
+        BadInputError: the file cannot be read.
+    """
     out = {}
-    for line in Path(path).read_text(errors="replace").splitlines():
+    for line in _read_lines(path):
         match = _TRANSCRIPT_LINE.match(line.strip())
         if match:
             out[match.group(1)] = match.group(4).strip()
@@ -86,12 +96,18 @@ def read_transcriptions(path: str | Path) -> dict[str, str]:
 
 
 def read_emotions(path: str | Path) -> dict[str, str]:
-    """``utterance id -> categorical emotion code`` from a dialog's EmoEvaluation file."""
+    """``utterance id -> categorical emotion code`` from a dialog's EmoEvaluation file.
+
+    A missing file gives ``{}`` (no labels).
+
+    Raises:
+        BadInputError: the file exists but cannot be read.
+    """
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():
         return {}
     out = {}
-    for line in path.read_text(errors="replace").splitlines():
+    for line in _read_lines(path):
         match = _EMOTION_LINE.match(line.strip())
         if match:
             out[match.group(3)] = match.group(4)
@@ -133,6 +149,7 @@ def load_iemocap(
     root = Path(root)
     if not root.is_dir():
         raise FileNotFoundError(f"{root}: IEMOCAP root directory not found")
+    check_seconds(max_gap_s=max_gap_s, max_length_mismatch_s=max_length_mismatch_s)
     session_dirs = _session_dirs(root, sessions)
     excluded_ids = _read_exclusions(exclude)
     candidates: list[Candidate] = []
@@ -148,8 +165,16 @@ def load_iemocap(
             report.append(Exclusion(str(transcription_dir), "no dialog transcriptions"))
         for transcript_file in dialog_files:
             dialog = transcript_file.stem
-            texts = read_transcriptions(transcript_file)
-            emotions = read_emotions(session_dir / "dialog" / "EmoEvaluation" / f"{dialog}.txt")
+            try:
+                texts = read_transcriptions(transcript_file)
+            except BadInputError as err:  # its wavs are reported below as unreferenced
+                report.append(exclusion_from_error(str(transcript_file), err))
+                continue
+            try:
+                emotions = read_emotions(session_dir / "dialog" / "EmoEvaluation" / f"{dialog}.txt")
+            except BadInputError as err:  # the utterances stay, without labels
+                report.append(exclusion_from_error(str(err.path), err))
+                emotions = {}
             wearer = dialog[5] if len(dialog) > 5 else ""
             for utt_id in sorted(texts):
                 referenced.add(utt_id)
@@ -167,8 +192,9 @@ def load_iemocap(
                     report.append(Exclusion(utt_id, "on the exclusion list (overlapped speech)"))
                     continue
                 sentences = session_dir / "sentences"
+                wdseg = sentences / "ForcedAlignment" / dialog / f"{utt_id}.wdseg"
                 try:
-                    words = read_wdseg(sentences / "ForcedAlignment" / dialog / f"{utt_id}.wdseg")
+                    words = read_wdseg(wdseg)
                 except BadInputError as err:
                     if require_words:
                         report.append(exclusion_from_error(utt_id, err))
@@ -187,6 +213,7 @@ def load_iemocap(
                         head_path=sentences / "MOCAP_head" / dialog / f"{utt_id}.txt",
                         head_format="iemocap",
                         head_options={"max_gap_s": max_gap_s},
+                        words_path=wdseg if words else None,
                     )
                 )
         # Audio no transcription refers to would otherwise vanish without a word.
@@ -203,6 +230,13 @@ def load_iemocap(
         progress=progress,
         keep_head=keep_head,
     )
+
+
+def _read_lines(path: str | Path) -> list[str]:
+    try:
+        return Path(path).read_text(errors="replace").splitlines()
+    except OSError as err:
+        raise BadInputError(path, f"unreadable file ({err.strerror})") from err
 
 
 def _session_dirs(root: Path, sessions: Iterable[int | str] | None) -> list[Path]:

@@ -1,7 +1,13 @@
-"""Read speech audio for feature extraction, with one clear error per bad file."""
+"""Read speech audio for feature extraction, with one clear error per bad file.
+
+A WAV whose header declares more sample bytes than the file holds is a truncated copy and
+is refused. A placeholder size (0, or 2**31 and above, which streaming writers leave when
+they cannot seek back) is not a claim: such a file is read to its end, as libsndfile does.
+"""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -11,12 +17,16 @@ from hmjax.features.errors import BadInputError
 
 __all__ = ["audio_info", "read_wav"]
 
+# libsndfile's header log: "data : 16000 (should be 956)" when the file ends early.
+_WAV_DATA_SIZE = re.compile(r"^data\s*:\s*(\d+)\s*\(should be (\d+)\)", re.MULTILINE)
+_PLACEHOLDER_SIZE = 2**31
+
 
 def audio_info(path: str | Path) -> tuple[int, int]:
     """Return ``(num_samples, sample_rate)`` from the file header, without reading samples.
 
     Raises:
-        BadInputError: the file is missing, unreadable or holds no samples.
+        BadInputError: the file is missing, unreadable, truncated or holds no samples.
     """
     path = Path(path)
     if not path.is_file():
@@ -27,6 +37,15 @@ def audio_info(path: str | Path) -> tuple[int, int]:
         raise BadInputError(path, f"unreadable audio ({_one_line(err, path)})") from err
     if info.frames <= 0:
         raise BadInputError(path, "empty audio (0 samples)")
+    sizes = _WAV_DATA_SIZE.search(info.extra_info or "")
+    if sizes is not None:
+        declared, present = int(sizes.group(1)), int(sizes.group(2))
+        if present < declared < _PLACEHOLDER_SIZE:
+            raise BadInputError(
+                path,
+                f"truncated audio: the header declares {declared} bytes of samples, "
+                f"the file holds {present}",
+            )
     return int(info.frames), int(info.samplerate)
 
 
@@ -44,7 +63,7 @@ def read_wav(path: str | Path, *, allow_silent: bool = False) -> tuple[np.ndarra
         ``(waveform, sample_rate)`` with ``waveform`` of shape (num_samples,).
 
     Raises:
-        BadInputError: missing, unreadable, empty, non-finite or all-zero audio.
+        BadInputError: missing, unreadable, truncated, empty, non-finite or all-zero audio.
     """
     path = Path(path)
     audio_info(path)

@@ -29,7 +29,7 @@ from hmjax.features.audio import read_wav
 from hmjax.features.errors import BadInputError, Exclusion, exclusion_from_error
 from hmjax.features.headmotion import load_head
 from hmjax.features.parallel import parallel_map
-from hmjax.features.prosody import ProsodyConfig, prosody
+from hmjax.features.prosody import MAX_FPS, ProsodyConfig, frame_count, prosody
 from hmjax.files import atomic_file
 
 __all__ = [
@@ -60,6 +60,16 @@ class FeatureConfig:
     fps: float = 120.0
     pitch_ceiling_by_gender: Mapping[str, float] = field(default_factory=dict)
     pitch_ceiling_by_speaker: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self):
+        # Bad options fail here, once, not as one exclusion per utterance.
+        if not 0 < self.fps <= MAX_FPS:
+            raise ValueError(f"fps must be in (0, {MAX_FPS:g}], got {self.fps}")
+        for ceiling in [
+            *self.pitch_ceiling_by_gender.values(),
+            *self.pitch_ceiling_by_speaker.values(),
+        ]:
+            dataclasses.replace(self.prosody, pitch_ceiling=float(ceiling))  # validates
 
     def prosody_options(self, speaker: str | None = None, gender: str | None = None) -> dict:
         """Effective Praat options for one speaker (ceiling: speaker > gender > default)."""
@@ -260,10 +270,16 @@ def _cache_key(job: _Job) -> str:
 
 def _compute(job: _Job) -> tuple[dict[str, np.ndarray], str]:
     waveform, sample_rate = read_wav(job.wav_path)
-    try:
-        speech = prosody(waveform, sample_rate, job.num_frames, job.fps, **job.prosody_options)
-    except BadInputError as err:
-        raise BadInputError(job.wav_path, err.reason) from None
+    audio_frames = frame_count(waveform.size, sample_rate, job.fps)
+    if audio_frames < job.num_frames:
+        raise BadInputError(
+            job.wav_path,
+            f"{audio_frames} audio frames, expected {job.num_frames} "
+            "(file changed since the corpus was built?)",
+        )
+    speech = prosody(
+        waveform, sample_rate, job.num_frames, job.fps, source=job.wav_path, **job.prosody_options
+    )
     head = load_head(job.head_path, job.head_format, **job.head_options).angles
     if head.shape[0] < job.num_frames:
         raise BadInputError(

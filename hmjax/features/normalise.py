@@ -12,6 +12,12 @@ on.
 
 Every normaliser maps a group's features ``x`` (T, D) to ``(x - offsets[group]) /
 scales[group]``.
+
+Bad input is a ``ValueError`` naming the utterance (its index and group) or the statistic:
+features that are not (T, D) real numbers with D the number of feature names, NaN or
+infinite values, values so large that the statistics overflow, a group with no frames, or
+a stored normaliser with missing, non-finite or non-positive statistics. A feature that is
+constant over the fitting data (std below 1e-12) is left unscaled (scale 1).
 """
 
 from __future__ import annotations
@@ -61,6 +67,24 @@ class SpeechNormaliser:
             raise ValueError(f"mode must be 'speaker' or 'synthetic', got {self.mode!r}")
         if self.mode == "synthetic" and self.neutral_std is None:
             raise ValueError("synthetic mode needs neutral_std")
+        if set(self.offsets) != set(self.scales):
+            raise ValueError(
+                f"offsets and scales name different groups: {sorted(self.offsets)} vs "
+                f"{sorted(self.scales)}"
+            )
+        dim = len(self.feature_names)
+        named = [("global_std", self.global_std, True)]
+        named += [(f"offsets[{g!r}]", v, False) for g, v in self.offsets.items()]
+        named += [(f"scales[{g!r}]", v, True) for g, v in self.scales.items()]
+        if self.neutral_std is not None:
+            named.append(("neutral_std", self.neutral_std, True))
+        for name, value, positive in named:
+            v = np.asarray(value)
+            if v.shape != (dim,) or v.dtype.kind not in "iuf":
+                raise ValueError(f"{name} must be {dim} numbers, got {v.dtype} {v.shape}")
+            if not np.all(np.isfinite(v)) or (positive and not np.all(v > 0)):
+                kind = "positive and finite" if positive else "finite"
+                raise ValueError(f"{name} must be {kind}, got {v.tolist()}")
 
     @property
     def groups(self) -> tuple[str, ...]:
@@ -73,13 +97,14 @@ class SpeechNormaliser:
         Raises:
             KeyError: ``group`` has no statistics; add it with :meth:`with_group` (a test
                 speaker's mean is fitted on that speaker's own speech, never its motion).
+            ValueError: ``features`` are not (T, D) finite numbers.
         """
         if group not in self.offsets:
             raise KeyError(
                 f"no normalisation statistics for {group!r} (have {list(self.offsets)}); "
                 "use with_group() to add a new speaker or voice"
             )
-        x = np.asarray(features, dtype=np.float64)
+        x = _checked(features, len(self.feature_names), f"features of {group!r}")
         return (x - self.offsets[group]) / self.scales[group]
 
     def invert(self, normalised: np.ndarray, group: str) -> np.ndarray:
@@ -92,12 +117,13 @@ class SpeechNormaliser:
         In speaker mode the scale is the training global std. In synthetic mode the voice's
         own std is matched to the stored target (Sec. 4.1).
         """
-        stacked = _stack(features)
+        what = f"group {group!r}"
+        stacked = _stack(features, len(self.feature_names), what)
         offsets = dict(self.offsets)
         scales = dict(self.scales)
-        offsets[group] = stacked.mean(axis=0)
+        offsets[group] = _mean(stacked, what)
         if self.mode == "synthetic":
-            scales[group] = _std(stacked) * self.global_std / self.neutral_std
+            scales[group] = _std(stacked, what) * self.global_std / self.neutral_std
         else:
             scales[group] = self.global_std.copy()
         return SpeechNormaliser(
@@ -118,21 +144,29 @@ class SpeechNormaliser:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> SpeechNormaliser:
-        """Inverse of :meth:`to_dict`."""
-        if data.get("format") != _FORMAT:
-            raise ValueError(f"not a speech normaliser dict (format {data.get('format')!r})")
-        return cls(
-            mode=str(data["mode"]),
-            offsets={g: np.asarray(v, dtype=np.float64) for g, v in data["offsets"].items()},
-            scales={g: np.asarray(v, dtype=np.float64) for g, v in data["scales"].items()},
-            global_std=np.asarray(data["global_std"], dtype=np.float64),
-            feature_names=tuple(data["feature_names"]),
-            neutral_std=(
-                None
-                if data.get("neutral_std") is None
-                else np.asarray(data["neutral_std"], dtype=np.float64)
-            ),
-        )
+        """Inverse of :meth:`to_dict`.
+
+        Raises:
+            ValueError: not a normaliser dict, a missing field, or bad statistics.
+        """
+        if not isinstance(data, Mapping) or data.get("format") != _FORMAT:
+            found = data.get("format") if isinstance(data, Mapping) else type(data).__name__
+            raise ValueError(f"not a speech normaliser dict (format {found!r})")
+
+        def array(v):
+            return None if v is None else np.asarray(v, dtype=np.float64)
+
+        try:
+            return cls(
+                mode=str(data["mode"]),
+                offsets={g: array(v) for g, v in data["offsets"].items()},
+                scales={g: array(v) for g, v in data["scales"].items()},
+                global_std=array(data["global_std"]),
+                feature_names=tuple(data["feature_names"]),
+                neutral_std=array(data.get("neutral_std")),
+            )
+        except (KeyError, TypeError, AttributeError, ValueError) as err:
+            raise ValueError(f"bad speech normaliser dict ({type(err).__name__}: {err})") from None
 
     def to_json(self) -> str:
         """JSON text of :meth:`to_dict`."""
@@ -140,8 +174,12 @@ class SpeechNormaliser:
 
     @classmethod
     def from_json(cls, text: str) -> SpeechNormaliser:
-        """Inverse of :meth:`to_json`."""
-        return cls.from_dict(json.loads(text))
+        """Inverse of :meth:`to_json` (ValueError for text that is not such JSON)."""
+        try:
+            data = json.loads(text)
+        except (TypeError, json.JSONDecodeError) as err:
+            raise ValueError(f"speech normaliser JSON does not parse ({err})") from None
+        return cls.from_dict(data)
 
 
 def fit_speaker_normaliser(
@@ -160,12 +198,18 @@ def fit_speaker_normaliser(
         Speaker means (frame-weighted over all of a speaker's frames) and the global std of
         the mean-removed training frames, so the normalised training set has per-speaker
         means 0 and global std 1.
+
+    Raises:
+        ValueError: no utterances, labels that do not match, or bad features (see the module
+            docstring); the message names the utterance.
     """
-    by_speaker = _group(features, speakers)
-    offsets = {s: _stack(xs).mean(axis=0) for s, xs in by_speaker.items()}
+    dim = len(feature_names)
+    by_speaker = _group(features, speakers, dim)
+    stacked = {s: _stack(xs, dim, f"speaker {s!r}") for s, xs in by_speaker.items()}
+    offsets = {s: _mean(x, f"speaker {s!r}") for s, x in stacked.items()}
     # Global std after mean removal: between-speaker offsets are not prosodic variation.
-    centred = np.concatenate([_stack(xs) - offsets[s] for s, xs in by_speaker.items()])
-    global_std = _std(centred)
+    centred = np.concatenate([x - offsets[s] for s, x in stacked.items()])
+    global_std = _std(centred, "training speech")
     scales = {s: global_std.copy() for s in offsets}
     return SpeechNormaliser("speaker", offsets, scales, global_std, tuple(feature_names))
 
@@ -194,42 +238,76 @@ def fit_synthetic_normaliser(
     """
     if natural.mode != "speaker":
         raise ValueError("natural must be a speaker-mode normaliser")
+    dim = len(natural.feature_names)
+    neutral = _group(neutral_features, neutral_speakers, dim, "neutral natural")
+    unknown = sorted(set(neutral) - set(natural.offsets))
+    if unknown:
+        raise ValueError(f"neutral speakers {unknown} have no statistics in the natural normaliser")
     centred = np.concatenate(
         [
-            np.asarray(x, dtype=np.float64) - natural.offsets[s]
-            for x, s in zip(neutral_features, neutral_speakers, strict=True)
+            _stack(xs, dim, f"neutral speaker {s!r}") - natural.offsets[s]
+            for s, xs in neutral.items()
         ]
     )
-    neutral_std = _std(centred)
+    neutral_std = _std(centred, "neutral natural speech")
     offsets, scales = {}, {}
-    for voice, xs in _group(synthetic_features, voices).items():
-        stacked = _stack(xs)
-        offsets[voice] = stacked.mean(axis=0)
-        scales[voice] = _std(stacked) * natural.global_std / neutral_std
+    for voice, xs in _group(synthetic_features, voices, dim, "synthetic").items():
+        stacked = _stack(xs, dim, f"voice {voice!r}")
+        offsets[voice] = _mean(stacked, f"voice {voice!r}")
+        scales[voice] = _std(stacked, f"voice {voice!r}") * natural.global_std / neutral_std
     return SpeechNormaliser(
         "synthetic", offsets, scales, natural.global_std.copy(), natural.feature_names, neutral_std
     )
 
 
-def _group(features: Sequence[np.ndarray], groups: Sequence[str]) -> dict[str, list[np.ndarray]]:
+def _group(
+    features: Sequence[np.ndarray], groups: Sequence[str], dim: int, what: str = "training"
+) -> dict[str, list[np.ndarray]]:
+    """Checked (T_i, dim) arrays by group label, in first-seen order."""
     if len(features) != len(groups):
         raise ValueError(f"{len(features)} feature arrays but {len(groups)} group labels")
-    if not features:
-        raise ValueError("no training utterances")
+    if not len(features):
+        raise ValueError(f"no {what} utterances")
     out: dict[str, list[np.ndarray]] = {}
-    for x, g in zip(features, groups, strict=True):
-        out.setdefault(str(g), []).append(np.asarray(x, dtype=np.float64))
+    for i, (x, g) in enumerate(zip(features, groups, strict=True)):
+        out.setdefault(str(g), []).append(_checked(x, dim, f"{what} utterance {i} ({g!r})"))
     return out
 
 
-def _stack(features: Iterable[np.ndarray]) -> np.ndarray:
-    arrays = [np.asarray(x, dtype=np.float64) for x in features]
+def _checked(x: Any, dim: int, what: str) -> np.ndarray:
+    """``x`` as a finite (T, dim) float64 array, or a ValueError naming ``what``."""
+    try:
+        a = np.asarray(x)
+    except Exception as err:  # ragged lists and the like
+        raise ValueError(f"{what}: not an array ({err})") from None
+    if a.ndim != 2 or a.shape[1] != dim or a.dtype.kind not in "iuf":
+        raise ValueError(f"{what}: expected (T, {dim}) numbers, got {a.dtype} {a.shape}")
+    a = a.astype(np.float64)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{what}: holds NaN or infinite values")
+    return a
+
+
+def _stack(features: Iterable[np.ndarray], dim: int, what: str) -> np.ndarray:
+    arrays = [_checked(x, dim, what) for x in features]
     if not arrays or sum(a.shape[0] for a in arrays) == 0:
-        raise ValueError("no frames to fit statistics on")
+        raise ValueError(f"{what}: no frames to fit statistics on")
     return np.concatenate(arrays, axis=0)
 
 
-def _std(x: np.ndarray) -> np.ndarray:
-    std = x.std(axis=0)
+def _mean(x: np.ndarray, what: str) -> np.ndarray:
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _finite(x.mean(axis=0), f"mean of {what}")
+
+
+def _std(x: np.ndarray, what: str) -> np.ndarray:
+    with np.errstate(over="ignore", invalid="ignore"):
+        std = _finite(x.std(axis=0), f"std of {what}")
     # A constant feature would divide by zero; leave it unscaled instead.
     return np.where(std > 1e-12, std, 1.0)
+
+
+def _finite(stat: np.ndarray, what: str) -> np.ndarray:
+    if not np.all(np.isfinite(stat)):
+        raise ValueError(f"{what} overflows: feature values too large")
+    return stat

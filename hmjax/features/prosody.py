@@ -6,13 +6,29 @@ and second derivatives, giving the 6-d speech vector [F0, I, dF0, dI, ddF0, ddI]
 
 Frame ``t`` of every output is the instant ``t / fps`` seconds after the first audio
 sample, the same instant as head-motion frame ``t`` (head readers use the same grid).
+
+What audio Praat can analyse is decided once, in :func:`check_audio`, used by
+:func:`prosody` and by the corpus readers (so ``hmjax corpus info`` reports the same
+utterances that feature extraction would refuse):
+
+- a sample rate that is a whole number of Hz, at least :data:`MIN_SAMPLE_RATE` (8 kHz,
+  the telephone band: the 40 ms window then holds 320 samples, and F0 up to the 500 Hz
+  ceiling with its first harmonics lies below the Nyquist frequency) and above twice the
+  pitch ceiling;
+- a 1-D real numeric waveform (float in [-1, 1], or integer PCM), finite, not all zeros
+  (digital silence has no prosody: an error, not a zero contour), with float samples
+  within +-2**31 (anything larger is not audio, not even unscaled 32-bit PCM);
+- at least :func:`min_duration_s` seconds: three periods of the pitch floor (Praat's
+  window) plus one hop, 0.057 s with the defaults.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -21,12 +37,24 @@ import parselmouth
 from hmjax.features.errors import BadInputError
 
 __all__ = [
+    "MIN_SAMPLE_RATE",
     "SPEECH_FEATURES",
     "ProsodyConfig",
+    "check_audio",
     "frame_count",
     "frame_times",
+    "min_duration_s",
     "prosody",
 ]
+
+#: Lowest sample rate (Hz) accepted for F0 analysis (see the module docstring).
+MIN_SAMPLE_RATE = 8000
+#: Highest frame-grid rate (fps); head-motion capture runs at 25-240 fps.
+MAX_FPS = 1000.0
+#: ``num_frames`` may run past the audio by at most this (held values are not prosody).
+MAX_PAD_S = 1.0
+#: Largest float sample magnitude accepted (the range of 32-bit integer PCM).
+MAX_ABS_SAMPLE = 2.0**31
 
 #: Names of the six speech features, in column order.
 SPEECH_FEATURES: tuple[str, ...] = (
@@ -82,11 +110,13 @@ class ProsodyConfig:
     def __post_init__(self):
         if self.f0_unit not in ("hz", "semitones"):
             raise ValueError(f"f0_unit must be 'hz' or 'semitones', got {self.f0_unit!r}")
-        if not 0 < self.pitch_floor < self.pitch_ceiling:
+        if not 0 < self.pitch_floor < self.pitch_ceiling < math.inf:
             raise ValueError(
                 f"need 0 < pitch_floor < pitch_ceiling, got {self.pitch_floor}, "
                 f"{self.pitch_ceiling}"
             )
+        if not 0 < self.time_step < math.inf:
+            raise ValueError(f"time_step must be positive seconds, got {self.time_step}")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-serialisable dict (used for cache keys and model metadata)."""
@@ -104,11 +134,59 @@ def frame_times(num_frames: int, fps: float = 120.0) -> np.ndarray:
     return np.arange(num_frames, dtype=np.float64) / fps
 
 
+def min_duration_s(config: ProsodyConfig | None = None) -> float:
+    """Shortest audio Praat analyses: three periods of the pitch floor plus one hop."""
+    config = config or ProsodyConfig()
+    return 3.0 / config.pitch_floor + config.time_step
+
+
+def check_audio(
+    waveform: np.ndarray,
+    sample_rate: float,
+    config: ProsodyConfig | None = None,
+    source: str | Path | None = None,
+) -> tuple[np.ndarray, int]:
+    """The waveform as float64 (PCM scaled to [-1, 1)) and the rate as an int, if analysable.
+
+    The one check of analysable audio (see the module docstring), shared by
+    :func:`prosody` and the corpus readers.
+
+    Args:
+        waveform: mono audio, shape (num_samples,); float in [-1, 1] or integer PCM
+            (unsigned PCM is centred on its midpoint).
+        sample_rate: Hz.
+        config: Praat settings (the pitch floor and ceiling set the limits).
+        source: the file (or a description) named in the error.
+
+    Raises:
+        BadInputError: naming ``source`` and the problem.
+    """
+    config = config or ProsodyConfig()
+    rate = _whole(sample_rate, "sample_rate", source)
+    minimum = max(MIN_SAMPLE_RATE, 2.0 * config.pitch_ceiling)
+    if rate < minimum:
+        raise BadInputError(
+            source,
+            f"sample rate {rate} Hz is below the {minimum:g} Hz that F0 analysis needs "
+            f"(pitch ceiling {config.pitch_ceiling:g} Hz)",
+        )
+    x = _as_float_waveform(waveform, source)
+    duration = x.size / rate
+    if duration < min_duration_s(config):
+        raise BadInputError(
+            source,
+            f"audio too short for Praat ({duration:.3f} s < {min_duration_s(config):.3f} s)",
+        )
+    return x, rate
+
+
 def prosody(
     waveform: np.ndarray,
     sample_rate: float,
     num_frames: int | None = None,
     fps: float = 120.0,
+    *,
+    source: str | Path | None = None,
     **praat_options: Any,
 ) -> dict[str, np.ndarray]:
     """Prosodic speech features on the ``fps`` frame grid (Sec. 3.2, Sadoughi & Busso 2016).
@@ -119,7 +197,9 @@ def prosody(
         num_frames: length T of the output grid; by default the frames inside the audio.
             Pass the head-motion length to get frame-by-frame aligned streams (frames past
             the last Praat frame hold the edge value; derivatives there are zero).
-        fps: grid rate (120 fps, the motion-capture rate).
+            At most :data:`MAX_PAD_S` (1 s) past the audio.
+        fps: grid rate (120 fps, the motion-capture rate), at most :data:`MAX_FPS`.
+        source: the audio file (or a description) that errors name.
         **praat_options: fields of :class:`ProsodyConfig`, e.g. ``pitch_ceiling=300``.
 
     Returns:
@@ -129,24 +209,26 @@ def prosody(
         ``"times"`` (T,) seconds.
 
     Raises:
-        BadInputError: empty, non-finite or silent audio, or audio with no voiced frame.
+        BadInputError: audio that :func:`check_audio` refuses, audio with no voiced frame,
+            or a bad ``fps`` / ``num_frames``; the message names ``source``.
         ValueError: bad options.
     """
     config = ProsodyConfig(**praat_options)
-    x = _as_float_waveform(waveform)
-    duration = x.size / float(sample_rate)
+    x, sample_rate = check_audio(waveform, sample_rate, config, source)
+    if isinstance(fps, bool) or not isinstance(fps, numbers.Real) or not 0 < fps <= MAX_FPS:
+        raise BadInputError(source, f"fps must be in (0, {MAX_FPS:g}], got {fps!r}")
+    fps = float(fps)
+    inside = frame_count(x.size, sample_rate, fps)
     if num_frames is None:
-        num_frames = frame_count(x.size, sample_rate, fps)
-    if num_frames <= 0:
-        raise BadInputError(None, f"audio too short for one frame ({duration:.3f} s)")
-    sound = parselmouth.Sound(x, sampling_frequency=float(sample_rate))
-
-    # Praat needs a few windows of signal; report rather than letting Praat throw.
-    min_duration = 3.0 / config.pitch_floor + config.time_step
-    if duration < min_duration:
+        num_frames = inside
+    num_frames = _whole(num_frames, "num_frames", source)
+    if num_frames > inside + math.ceil(MAX_PAD_S * fps):
         raise BadInputError(
-            None, f"audio too short for Praat ({duration:.3f} s < {min_duration:.3f} s)"
+            source,
+            f"num_frames {num_frames} runs more than {MAX_PAD_S:g} s past the audio "
+            f"({inside} frames at {fps:g} fps)",
         )
+    sound = parselmouth.Sound(x, sampling_frequency=float(sample_rate))
 
     # Sec. 3.2: autocorrelation F0, 40 ms window (3 periods of a 75 Hz floor), 60 fps hop.
     pitch = sound.to_pitch_ac(
@@ -165,7 +247,7 @@ def prosody(
     f0_native = np.asarray(pitch.selected_array["frequency"], dtype=np.float64)
     voiced_native = f0_native > 0  # Praat marks unvoiced frames with 0 Hz
     if not voiced_native.any():
-        raise BadInputError(None, "no voiced frame (no F0 found)")
+        raise BadInputError(source, "no voiced frame (no F0 found)")
 
     # Sec. 3.2: intensity with an effective 40 ms window (3.2 / 80 Hz) at the same hop.
     intensity = sound.to_intensity(
@@ -230,19 +312,41 @@ def _derivatives(x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return d1, np.gradient(d1, dt)
 
 
-def _as_float_waveform(waveform: np.ndarray) -> np.ndarray:
-    x = np.asarray(waveform)
+def _whole(value: Any, name: str, source: str | Path | None) -> int:
+    """A positive whole number (int, or an integer-valued float), else BadInputError."""
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+    if not ok or not math.isfinite(value) or value <= 0 or value != math.floor(value):
+        raise BadInputError(source, f"{name} must be a positive whole number, got {value!r}")
+    return int(value)
+
+
+def _as_float_waveform(waveform: np.ndarray, source: str | Path | None) -> np.ndarray:
+    try:
+        x = np.asarray(waveform)
+    except Exception as err:  # ragged lists and the like
+        raise BadInputError(source, f"waveform is not an array ({err})") from None
     if x.ndim != 1:
-        raise ValueError(f"waveform must be 1-D (mono), got shape {x.shape}")
-    if np.issubdtype(x.dtype, np.integer):
+        raise BadInputError(source, f"waveform must be 1-D (mono), got shape {x.shape}")
+    if x.dtype.kind not in "iuf":  # not bool, complex, strings or objects
+        raise BadInputError(source, f"waveform must hold real numbers, got dtype {x.dtype}")
+    if x.size == 0:
+        raise BadInputError(source, "empty audio (0 samples)")
+    if np.issubdtype(x.dtype, np.unsignedinteger):
+        # Unsigned PCM (8-bit wav): silence is the midpoint.
+        half = float(np.iinfo(x.dtype).max // 2 + 1)
+        x = (x.astype(np.float64) - half) / half
+    elif np.issubdtype(x.dtype, np.integer):
         # Integer PCM: scale to [-1, 1) so Praat's dB scale matches float input.
         x = x.astype(np.float64) / float(np.iinfo(x.dtype).max + 1)
     else:
         x = x.astype(np.float64)
-    if x.size == 0:
-        raise BadInputError(None, "empty audio (0 samples)")
     if not np.all(np.isfinite(x)):
-        raise BadInputError(None, "audio holds NaN or infinite samples")
-    if not np.any(x):
-        raise BadInputError(None, "audio is all zeros (digital silence)")
+        raise BadInputError(source, "audio holds NaN or infinite samples")
+    peak = float(np.abs(x).max())
+    if peak > MAX_ABS_SAMPLE:
+        raise BadInputError(
+            source, f"samples up to {peak:.3g}: not audio (float samples lie in [-1, 1])"
+        )
+    if peak == 0.0:
+        raise BadInputError(source, "audio is all zeros (digital silence)")
     return x

@@ -3,7 +3,10 @@
 ``experiments/*.py`` call these, and so do the console scripts. The configs are the
 repository's ``conf/`` (or ``$HMJAX_CONF``). A job whose units failed raises
 :class:`ProtocolFailure` after writing everything else, so the process exits non-zero
-while the other parts stay on disk.
+while the other parts stay on disk; a job whose data or settings cannot run at all raises
+:class:`ProtocolInputError` before doing anything. Both are Hydra's compact exceptions:
+the message, no traceback (``HYDRA_FULL_ERROR=1`` shows it), exit status 1. A misspelt or
+invalid setting fails earlier, when the config groups are instantiated.
 """
 
 from __future__ import annotations
@@ -12,9 +15,17 @@ import os
 from pathlib import Path
 
 import hydra
+from hydra.errors import CompactHydraException
 from omegaconf import DictConfig
 
-__all__ = ["CONFIG_DIR", "ProtocolFailure", "collect_main", "reproduce_main", "sweep_main"]
+__all__ = [
+    "CONFIG_DIR",
+    "ProtocolFailure",
+    "ProtocolInputError",
+    "collect_main",
+    "reproduce_main",
+    "sweep_main",
+]
 
 
 def _config_dir() -> str:
@@ -36,29 +47,43 @@ def _config_dir() -> str:
 CONFIG_DIR = _config_dir()
 
 
-class ProtocolFailure(RuntimeError):
+class ProtocolFailure(CompactHydraException):
     """Some units of a job failed (their errors are under ``results/_failed``)."""
 
 
-def _finish(status: int, what: str) -> None:
+class ProtocolInputError(CompactHydraException):
+    """The job's data or settings cannot run the protocol (nothing was run)."""
+
+
+def _run(protocol, cfg: DictConfig, what: str) -> None:
+    """Run ``protocol`` (:func:`~hmjax.protocol.run.reproduce` or ``sweep``) on ``cfg``;
+    turn bad input and failed units into one message each."""
+    from hmjax.protocol.run import InputError, Job
+
+    job = Job.from_hydra(cfg)
+    try:
+        status = protocol(job)
+    except InputError as error:
+        raise ProtocolInputError(f"{what}: {error}") from error
     if status:
-        raise ProtocolFailure(f"{what}: some units failed; see results/_failed")
+        lines = [f"{what}: {len(job.failures)} unit(s) failed ({job.results_dir / '_failed'}):"]
+        raise ProtocolFailure("\n".join(lines + [f"  {u}: {r}" for u, r in job.failures]))
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="reproduce")
 def reproduce_main(cfg: DictConfig) -> None:
     """Table 1: ``python experiments/reproduce.py [experiment=quick] [paths.output_dir=DIR]``."""
-    from hmjax.protocol.run import Job, reproduce
+    from hmjax.protocol.run import reproduce
 
-    _finish(reproduce(Job.from_hydra(cfg)), "reproduce")
+    _run(reproduce, cfg, "reproduce")
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="sweep")
 def sweep_main(cfg: DictConfig) -> None:
     """Figure 2 grid: ``python experiments/sweep.py -m model.num_states=range(8,28,2)``."""
-    from hmjax.protocol.run import Job, sweep
+    from hmjax.protocol.run import sweep
 
-    _finish(sweep(Job.from_hydra(cfg)), "sweep")
+    _run(sweep, cfg, "sweep")
 
 
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="collect")

@@ -2,7 +2,9 @@
 
 Every group of ``conf/`` (data, features, model, train, adapt, eval, launcher) instantiates
 one of these frozen dataclasses, so a misspelt key fails at composition time with the
-file and key named, and library code never reads an ``omegaconf`` object.
+file and key named, an invalid value (negative iterations, too few folds) fails when the
+group is instantiated with the key and value named, and library code never reads an
+``omegaconf`` object.
 """
 
 from __future__ import annotations
@@ -21,6 +23,13 @@ __all__ = [
 
 SOURCES = ("demo", "folder", "simulated_features")
 CONDITIONS = ("M1", "C1", "C2", "C3-1", "C3-2")
+
+
+def _at_least(group: str, minimum: float, **values) -> None:
+    """Raise naming ``group.key`` for the first of ``values`` below ``minimum`` (None: unset)."""
+    for key, value in values.items():
+        if value is not None and value < minimum:
+            raise ValueError(f"{group}.{key} must be >= {minimum}, got {value}")
 
 
 @dataclass(frozen=True)
@@ -55,6 +64,9 @@ class DataConfig:
             raise ValueError(f"data.source must be one of {SOURCES}, got {self.source!r}")
         if self.source == "folder" and not self.root:
             raise ValueError("data.source=folder needs data.root")
+        _at_least("data", 1, num_utterances=self.num_utterances)
+        if self.minutes <= 0 or self.median_s <= 0:
+            raise ValueError("data.minutes and data.median_s must be > 0")
 
 
 @dataclass(frozen=True)
@@ -105,8 +117,16 @@ class ModelConfig:
         object.__setattr__(self, "grid_states", tuple(int(k) for k in self.grid_states))
         if self.select not in ("paper", "grid"):
             raise ValueError(f"model.select must be 'paper' or 'grid', got {self.select!r}")
-        if self.num_states < 1 or self.c2_num_states < 1:
-            raise ValueError("model.num_states and model.c2_num_states must be >= 1")
+        from hmjax.synthesis import METHODS
+
+        _at_least("model", 1, num_states=self.num_states, c2_num_states=self.c2_num_states)
+        if not self.grid_states or min(self.grid_states) < 1:
+            raise ValueError(f"model.grid_states must be state counts >= 1, got {self.grid_states}")
+        _at_least("model", 0, covariance_reg=self.covariance_reg)
+        if self.synthesis not in METHODS:
+            raise ValueError(f"model.synthesis must be one of {METHODS}, got {self.synthesis!r}")
+        if self.smooth_hz is not None and self.smooth_hz <= 0:
+            raise ValueError(f"model.smooth_hz must be > 0 or null, got {self.smooth_hz}")
 
 
 @dataclass(frozen=True)
@@ -127,8 +147,14 @@ class TrainConfig:
     init_max_frames: int | None = 300_000
 
     def __post_init__(self):
-        if min(self.num_iters, self.c2_num_iters, self.grid_iters) < 1:
-            raise ValueError("iteration counts must be >= 1")
+        _at_least(
+            "train",
+            1,
+            num_iters=self.num_iters,
+            c2_num_iters=self.c2_num_iters,
+            grid_iters=self.grid_iters,
+            init_max_frames=self.init_max_frames,
+        )
 
 
 @dataclass(frozen=True)
@@ -155,6 +181,13 @@ class AdaptConfig:
         from hmjax.adapt import MAPOptions
 
         MAPOptions(self.prior_weight, self.relevance, False, self.covariance_form).check()
+        _at_least(
+            "adapt",
+            1,
+            c31_iters=self.c31_iters,
+            c32_iters=self.c32_iters,
+            grid_iters=self.grid_iters,
+        )
 
 
 @dataclass(frozen=True)
@@ -190,8 +223,16 @@ class EvalConfig:
         bad = (set(self.conditions) | set(self.grid_conditions)) - set(CONDITIONS)
         if bad:
             raise ValueError(f"unknown conditions {sorted(bad)}; choose from {CONDITIONS}")
-        if self.num_folds < 2:
-            raise ValueError("eval.num_folds must be >= 2")
+        if not self.conditions:
+            raise ValueError("eval.conditions is empty")
+        _at_least("eval", 2, num_folds=self.num_folds)
+        _at_least("eval", 1, knn_k=self.knn_k)
+        _at_least("eval", self.knn_k + 1, knn_max_points=self.knn_max_points)
+        _at_least("eval", 0, trajectories=self.trajectories)
+        if not 0 < self.validation_fraction < 1:
+            raise ValueError(
+                f"eval.validation_fraction must lie in (0, 1), got {self.validation_fraction}"
+            )
         if self.fold is not None and not 0 <= self.fold < self.num_folds:
             raise ValueError(f"eval.fold={self.fold} is not in 0..{self.num_folds - 1}")
 
@@ -217,3 +258,6 @@ class LauncherConfig:
     compilation_cache: str | None = ".cache/hmjax/jax"
     progress: bool = True
     extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        _at_least("launcher", 1, host_devices=self.host_devices, jobs_per_host=self.jobs_per_host)

@@ -10,7 +10,13 @@ Entry points (the Hydra apps in ``experiments/`` are thin wrappers around them):
 
 Every unit of work (a CV fold, a grid state count) writes its own part atomically
 (:mod:`hmjax.results`); a unit that fails is recorded under ``results/_failed`` and the job
-goes on with the others, then exits non-zero naming them.
+goes on with the others, then exits non-zero naming them. With ``Job.resume`` (the apps'
+default, ``resume=true``) a unit whose part is already finished for the same config hash
+is skipped (:func:`hmjax.results.check_part`), so a killed run or sweep picks up where it
+stopped; the code version is not part of that identity (it is recorded in every row, and
+a skipped part of another code version is pointed out). Bad input that no unit can run
+with (a missing corpus, more folds than speakers) raises :class:`InputError` before any
+work starts.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -50,7 +56,31 @@ from hmjax.protocol.report import (
 )
 from hmjax.protocol.runtime import code_version, setup_jax
 
-__all__ = ["Job", "load_data", "render", "reproduce", "run_demo", "sweep"]
+__all__ = [
+    "Failure",
+    "InputError",
+    "Job",
+    "check_data",
+    "load_data",
+    "render",
+    "reproduce",
+    "run_demo",
+    "sweep",
+]
+
+
+class InputError(ValueError):
+    """The data or settings cannot run the protocol at all; the message names the problem.
+
+    The Hydra apps print it without a traceback and exit non-zero.
+    """
+
+
+class Failure(NamedTuple):
+    """A unit of work that failed (its error is also noted under ``results/_failed``)."""
+
+    unit: str
+    reason: str
 
 
 @dataclass
@@ -62,7 +92,9 @@ class Job:
             ``DIR/figures``).
         config: the resolved config as a plain dict (stored with every part).
         grid: also run the validation grid in :func:`reproduce` (for Figure 2).
+        resume: skip units whose part is already finished for this config hash.
         stages: timings in seconds, filled while running.
+        failures: the units that failed, filled while running.
     """
 
     data: DataConfig = field(default_factory=DataConfig)
@@ -76,7 +108,9 @@ class Job:
     data_dir: str = "outputs/data"
     config: dict = field(default_factory=dict)
     grid: bool = False
+    resume: bool = False
     stages: dict = field(default_factory=dict)
+    failures: list[Failure] = field(default_factory=list)
 
     @classmethod
     def from_hydra(cls, cfg) -> Job:
@@ -94,6 +128,7 @@ class Job:
             data_dir=str(cfg.paths.data_dir),
             config=OmegaConf.to_container(cfg, resolve=True),
             grid=bool(cfg.get("grid", False)),
+            resume=bool(cfg.get("resume", False)),
         )
 
     @property
@@ -142,7 +177,12 @@ def _plain(obj):
 
 
 def load_data(job: Job) -> FeatureSet:
-    """The job's :class:`FeatureSet` (generating the SIMULATED demo corpus if needed)."""
+    """The job's :class:`FeatureSet` (generating the SIMULATED demo corpus if needed).
+
+    Raises:
+        InputError: the corpus folder is missing or empty, its parallel corpus is missing,
+            or no utterance is usable.
+    """
     d, f = job.data, job.features
     progress = job.launcher.progress
     if d.source == "simulated_features":
@@ -153,15 +193,39 @@ def load_data(job: Job) -> FeatureSet:
     root = Path(d.root) if d.root else Path(job.data_dir) / "demo-corpus"
     if d.source == "demo":
         ensure_demo_corpus(root, d.minutes, d.seed, num_workers=f.num_workers, progress=progress)
-    return load_feature_set(
-        root,
-        d.parallel_root,
-        voices=d.voices or None,
-        cache_dir=f.cache_dir,
-        corpus_label=d.label,
-        num_workers=f.num_workers,
-        progress=progress,
-    )
+    elif not root.is_dir():
+        raise InputError(f"data.root={root}: no such corpus folder")
+    elif not any(root.glob("*.wav")):
+        raise InputError(f"data.root={root}: the corpus is empty (no NAME.wav files)")
+    try:
+        return load_feature_set(
+            root,
+            d.parallel_root,
+            voices=d.voices or None,
+            cache_dir=f.cache_dir,
+            corpus_label=d.label,
+            num_workers=f.num_workers,
+            progress=progress,
+        )
+    except (FileNotFoundError, ValueError) as error:  # missing parts, nothing usable
+        raise InputError(f"data.root={root}: {error}") from error
+
+
+def check_data(job: Job, fs: FeatureSet, *, validation: bool, folds: bool) -> None:
+    """Raise :class:`InputError` if ``fs`` cannot give the job's splits: the validation
+    split (two speakers at least) and/or ``eval.num_folds`` speaker-disjoint folds."""
+    if not len(fs):
+        raise InputError(f"{fs.corpus}: no utterances")
+    if validation:
+        try:
+            validation_split(fs, job.eval.validation_fraction, job.train.seed)
+        except ValueError as error:
+            raise InputError(f"validation split of {fs.corpus}: {error}") from error
+    if folds:
+        try:
+            make_folds(fs, job.eval.num_folds)
+        except ValueError as error:
+            raise InputError(f"eval.num_folds={job.eval.num_folds}: {error}") from error
 
 
 def ensure_demo_corpus(
@@ -210,22 +274,55 @@ def _write(job: Job, rows: list[dict], corpus: str, stage: str, job_name: str, c
     )
 
 
-def _unit(job: Job, name: str, fn, failures: list) -> Any:
-    """Run one unit of work; on error record it (``_failed``) and go on."""
+def _unit(job: Job, name: str, fn) -> Any:
+    """Run one unit of work; on error record it (``_failed``, ``job.failures``) and go on."""
     try:
         return fn()
     except Exception as error:  # a batch job continues past a bad unit and reports it
         results_io.record_failure(job.results_dir, name, error)
-        failures.append((name, f"{type(error).__name__}: {error}"))
+        job.failures.append(Failure(name, f"{type(error).__name__}: {error}"))
         print(f"FAILED {name}: {type(error).__name__}: {error}")
         return None
 
 
-def run_grid(job: Job, fs: FeatureSet, states=None, *, fold: int | None = None) -> list[str]:
-    """The validation grid (or, with ``fold``, the grid on CV fold ``fold``); one part per K.
+def _grid_unit(job: Job, k: int, fold: int | None = None) -> str:
+    split = "validation" if fold is None else f"test{fold}"
+    return f"grid-{split}-K{k}-{job.config_hash(drop=('model.num_states',))}"
 
-    Returns the failures.
-    """
+
+def _cv_unit(job: Job, fold: int) -> str:
+    return f"cv-fold{fold}-{job.config_hash()}"
+
+
+def _todo(job: Job, stage: str, units: Mapping[Any, str], chash: str) -> list:
+    """The keys of ``units`` (key -> part name) still to run: all of them, or with
+    ``job.resume`` those without a finished part of config ``chash`` (a missing, corrupt or
+    foreign part is run again)."""
+    if not job.resume:
+        return list(units)
+    todo, versions = [], set()
+    for key, name in units.items():
+        check = results_io.check_part(job.results_dir, stage, name, chash)
+        if check.done:
+            versions.update(check.code_versions)
+            continue
+        todo.append(key)
+        if check.reason != "missing":
+            print(f"resume: recomputing {stage}/{name}: {check.reason}")
+    skipped = len(units) - len(todo)
+    print(
+        f"resume: {skipped} of {len(units)} {stage} unit(s) already written for config "
+        f"{chash}, skipped" + (" (resume=false recomputes them)" if skipped else "")
+    )
+    others = sorted(versions - {code_version()})
+    if others:
+        print(f"resume: skipped parts were written by {', '.join(others)}, not {code_version()}")
+    return todo
+
+
+def run_grid(job: Job, fs: FeatureSet, states, *, fold: int | None = None) -> None:
+    """The validation grid (or, with ``fold``, the grid on CV fold ``fold``); one part per
+    K in ``states``. Failed units go to ``job.failures``."""
     import jax
 
     start = time.perf_counter()
@@ -240,50 +337,47 @@ def run_grid(job: Job, fs: FeatureSet, states=None, *, fold: int | None = None) 
     fd = prepare_fold(fs, train, test)
     job.timed("grid: normalise", start)
     chash = job.config_hash(drop=("model.num_states",))
-    states = list(states if states is not None else job.model.grid_states)
-    failures: list = []
     pending: list = []  # (name, future rows): scoring overlaps the next K's training
 
     def finish():
         name, rows = pending.pop(0)
-        _unit(
-            job, name, lambda: _write(job, rows.result(), fs.corpus, "grid", name, chash), failures
-        )
+        _unit(job, name, lambda: _write(job, rows.result(), fs.corpus, "grid", name, chash))
 
     with ThreadPoolExecutor(1) as executor:
-        for k in tqdm(states, desc="grid (states)", disable=not job.launcher.progress):
+        try:
+            for k in tqdm(states, desc="grid (states)", disable=not job.launcher.progress):
+                tick = time.perf_counter()
+                name = _grid_unit(job, k, fold)
+
+                def unit(k=k):
+                    key = jax.random.key(job.train.seed + 1000 * k)
+                    return grid_rows(
+                        fd, fold_label, job.settings, key, k, split=split, executor=executor
+                    )
+
+                rows = _unit(job, name, unit)
+                if rows is not None:
+                    pending.append((name, rows))
+                while len(pending) > 1:
+                    finish()
+                job.timed("grid: train + score", tick)
+        finally:  # also when interrupted: keep the state counts already trained
             tick = time.perf_counter()
-            name = f"grid-{split}{'' if fold is None else fold}-K{k}-{chash}"
-
-            def unit(k=k):
-                key = jax.random.key(job.train.seed + 1000 * k)
-                return grid_rows(
-                    fd, fold_label, job.settings, key, k, split=split, executor=executor
-                )
-
-            rows = _unit(job, name, unit, failures)
-            if rows is not None:
-                pending.append((name, rows))
-            while len(pending) > 1:
+            while pending:
                 finish()
             job.timed("grid: train + score", tick)
-        tick = time.perf_counter()
-        while pending:
-            finish()
-        job.timed("grid: train + score", tick)
-    return failures
 
 
-def run_cv(job: Job, fs: FeatureSet, choices=None) -> tuple[list, dict]:
-    """Table 1's cross-validation: one part per fold; returns (failures, examples)."""
+def run_cv(job: Job, fs: FeatureSet, wanted, choices=None) -> dict:
+    """Table 1's cross-validation of the folds ``wanted``: one part per fold; returns the
+    example trajectories (failed units go to ``job.failures``)."""
     import jax
 
     folds = make_folds(fs, job.eval.num_folds)
-    wanted = range(job.eval.num_folds) if job.eval.fold is None else [job.eval.fold]
     chash = job.config_hash()
-    failures, examples = [], {}
+    examples = {}
     for f in tqdm(wanted, desc="CV folds", disable=not job.launcher.progress):
-        name = f"cv-fold{f}-{chash}"
+        name = _cv_unit(job, f)
 
         def unit(f=f, name=name):
             tick = time.perf_counter()
@@ -296,10 +390,10 @@ def run_cv(job: Job, fs: FeatureSet, choices=None) -> tuple[list, dict]:
             _write(job, rows, fs.corpus, "cv", name, chash)
             return ex
 
-        ex = _unit(job, name, unit, failures)
+        ex = _unit(job, name, unit)
         if ex and not examples:
             examples = ex
-    return failures, examples
+    return examples
 
 
 def render(job: Job, examples: Mapping | None = None, *, quiet: bool = False) -> str | None:
@@ -356,41 +450,47 @@ def render(job: Job, examples: Mapping | None = None, *, quiet: bool = False) ->
 
 
 def reproduce(job: Job) -> int:
-    """Table 1 (and with ``grid``/``model.select=grid`` the validation grid first)."""
+    """Table 1 (and with ``grid``/``model.select=grid`` the validation grid first).
+
+    Returns the exit status (1 when units failed, see ``job.failures``).
+
+    Raises:
+        InputError: bad data or settings (nothing is run).
+    """
     t0 = time.perf_counter()
     setup_jax(job.launcher)
-    tick = time.perf_counter()
-    fs = load_data(job)
-    job.timed("load features", tick)
-    print(fs.summary())
-    failures = []
-    choices = None
+    grid_hash = job.config_hash(drop=("model.num_states",))
+    states = []
     if job.grid or job.model.select == "grid":
-        failures += run_grid(job, fs)
-        if job.model.select == "grid":
-            rows, _ = results_io.read_parts(job.results_dir)
-            chash = job.config_hash(drop=("model.num_states",))
-            grid = (
-                rows[
-                    (rows.stage == "grid")
-                    & (rows.config_hash == chash)
-                    & (rows.split == "validation")
-                ]
-                if not rows.empty
-                else rows
-            )
-            choices = select_from_grid(grid) if not grid.empty else None
-            print(f"grid selection: {choices}")
-    f2, examples = run_cv(job, fs, choices)
-    failures += f2
+        units = {k: _grid_unit(job, k) for k in job.model.grid_states}
+        states = _todo(job, "grid", units, grid_hash)
+    wanted = range(job.eval.num_folds) if job.eval.fold is None else [job.eval.fold]
+    folds = _todo(job, "cv", {f: _cv_unit(job, f) for f in wanted}, job.config_hash())
+    if states or folds:
+        tick = time.perf_counter()
+        fs = load_data(job)
+        job.timed("load features", tick)
+        print(fs.summary())
+        check_data(job, fs, validation=bool(states), folds=True)
+    if states:
+        run_grid(job, fs, states)
+    choices = None
+    if job.model.select == "grid":
+        rows, _ = results_io.read_parts(job.results_dir)
+        grid = rows[
+            (rows.stage == "grid") & (rows.config_hash == grid_hash) & (rows.split == "validation")
+        ]
+        choices = select_from_grid(grid) if not grid.empty else None
+        print(f"grid selection: {choices}")
+    examples = run_cv(job, fs, folds, choices) if folds else {}
     tick = time.perf_counter()
     render(job, examples)
     job.timed("reports", tick)
     job.stages["total"] = time.perf_counter() - t0
     print("stage times (s): " + ", ".join(f"{k} {v:.1f}" for k, v in job.stages.items()))
-    if failures:
-        print(f"{len(failures)} unit(s) failed (see {job.results_dir / '_failed'}):")
-        for name, reason in failures:
+    if job.failures:
+        print(f"{len(job.failures)} unit(s) failed (see {job.results_dir / '_failed'}):")
+        for name, reason in job.failures:
             print(f"  {name}: {reason}")
         return 1
     return 0
@@ -398,14 +498,18 @@ def reproduce(job: Job) -> int:
 
 def sweep(job: Job) -> int:
     """One job of the Figure 2 sweep: ``model.num_states`` on the validation split, or on
-    CV fold ``eval.fold`` when set."""
+    CV fold ``eval.fold`` when set. Returns the exit status (as :func:`reproduce`)."""
     setup_jax(job.launcher)
-    fs = load_data(job)
-    failures = run_grid(job, fs, [job.model.num_states], fold=job.eval.fold)
+    k, fold = job.model.num_states, job.eval.fold
+    units = {k: _grid_unit(job, k, fold)}
+    if _todo(job, "grid", units, job.config_hash(drop=("model.num_states",))):
+        fs = load_data(job)
+        check_data(job, fs, validation=fold is None, folds=fold is not None)
+        run_grid(job, fs, [k], fold=fold)
     render(job, quiet=True)
-    for name, reason in failures:
+    for name, reason in job.failures:
         print(f"FAILED {name}: {reason}")
-    return 1 if failures else 0
+    return 1 if job.failures else 0
 
 
 def run_demo(

@@ -217,6 +217,13 @@ def read_bvh(
         columns = [offsets[name] + i for i, _ in rot]
         euler = data[:, columns]
         nan |= ~np.all(np.isfinite(euler), axis=1)
+        wild = np.flatnonzero((np.abs(np.nan_to_num(euler)) > MAX_CHANNEL_DEG).any(axis=1))
+        if wild.size:
+            raise BadInputError(
+                path,
+                f"joint {name!r}: rotation beyond ±{MAX_CHANNEL_DEG:g}° in {wild.size} frame(s), "
+                f"first at frame {wild[0]} ({euler[wild[0]].tolist()})",
+            )
         # Upper-case axes: intrinsic rotations in channel order (the BVH convention).
         order = "".join(axis for _, axis in rot)
         rotation = rotation * Rotation.from_euler(order, np.nan_to_num(euler), degrees=True)
@@ -235,6 +242,8 @@ def read_bvh(
 
 
 _BVH_TOKEN = re.compile(r"\S+")
+MIN_FRAME_TIME_S, MAX_FRAME_TIME_S = 1e-4, 1.0
+MAX_CHANNEL_DEG = 360.0  # a rotation channel beyond a full turn is corrupt, not a pose
 
 
 def _bvh_channels(text: str, path: Path) -> tuple[dict[str, list[str]], int]:
@@ -289,8 +298,12 @@ def _bvh_motion(
         step = float(frame_time.group(1))
     except ValueError:
         raise BadInputError(path, f"bad 'Frame Time: {frame_time.group(1)}'") from None
-    if not np.isfinite(step) or step <= 0:
-        raise BadInputError(path, f"no valid 'Frame Time:' ({step})")
+    if not np.isfinite(step) or not MIN_FRAME_TIME_S <= step <= MAX_FRAME_TIME_S:
+        raise BadInputError(
+            path,
+            f"no valid 'Frame Time:' ({step}; expected {MIN_FRAME_TIME_S} to "
+            f"{MAX_FRAME_TIME_S} s, i.e. 1 to 10,000 fps)",
+        )
     declared = None
     if frames is not None:
         try:
