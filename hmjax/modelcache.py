@@ -24,12 +24,14 @@ Cache: ``$HMJAX_CACHE_DIR``, else ``$XDG_CACHE_HOME/hmjax``, else ``~/.cache/hmj
     corpus/v2-5min-seed0/          the demo corpus and its parallel/ corpus (all voices)
     models/v2-5min-seed0/<voice>/  C1.npz C2.npz C3-1.npz C3-2.npz
 
-A lock file serialises concurrent first runs; later runs only read the model file.
+A lock file serialises concurrent first runs; later runs only read the model file. A cached
+model that is not a readable model file is reported on stderr and rebuilt.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -80,8 +82,10 @@ def default_model(
     root: str | Path | None = None,
     progress: bool = True,
     log=print,
+    warn=None,
 ) -> Path:
-    """The cached default model file of ``voice``; trains every condition on first use.
+    """The cached default model file of ``voice``; trains every condition on first use, and
+    again when the cached file is not a readable model (damaged, truncated).
 
     Args:
         voice: the TTS voice the model is adapted to.
@@ -90,26 +94,46 @@ def default_model(
         root: cache folder (default :func:`cache_dir`).
         progress: progress bars while training.
         log: where the one-time training message goes.
+        warn: where the message about an unreadable cached model goes (default stderr).
     """
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r}; choose one of {CONDITIONS}")
+    warn = warn or (lambda message: print(message, file=sys.stderr))
     root = Path(root) if root is not None else cache_dir()
     path = model_path(voice, condition, minutes, seed, root)
-    if path.is_file():
+    if _unreadable(path) is None:
         return path
     import fcntl
 
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path.parent / ".lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # a concurrent first run waits, then reuses
-        if not path.is_file():
+        problem = _unreadable(path)
+        if problem is None:
+            return path
+        if path.exists():
+            warn(f"hmjax speak: cached model {path} is unreadable ({problem}); rebuilding")
+        else:
             log(
                 f"hmjax speak: no model for voice {voice.label} yet: training one once on the "
                 f"SIMULATED demo corpus ({minutes:g} min of audio; a few minutes) and caching "
                 f"it in {path.parent} (set HMJAX_CACHE_DIR to move the cache)"
             )
-            train_voice_models(voice, root, minutes=minutes, seed=seed, progress=progress)
+        train_voice_models(voice, root, minutes=minutes, seed=seed, progress=progress)
     return path
+
+
+def _unreadable(path: Path) -> str | None:
+    """Why ``path`` is not a readable model file; ``None`` if it is one."""
+    from hmjax.io import ModelFileError, load
+
+    try:
+        load(path)
+    except FileNotFoundError:
+        return "no such file"
+    except ModelFileError as err:
+        return err.problem
+    return None
 
 
 def speak_metadata(

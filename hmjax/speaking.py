@@ -23,18 +23,24 @@ Output folder (one condition): ``speech.wav``, ``head.npz`` (``angles`` (T, 3) f
 degrees (pitch, yaw, roll), ``fps``, ``metadata`` JSON), ``head.bvh``, ``video.mp4``.
 With several conditions: ``head_<condition>.npz`` / ``.bvh`` each and one side-by-side
 ``video.mp4`` (labelled), or ``video_<condition>.mp4`` each with ``separate=True``.
+Every option is checked before any work, and the files appear together at the end: a
+failure, Ctrl-C or SIGTERM part-way leaves none of them (nor scratch files).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import numbers
 import os
 import re
+import signal
 import sys
 import tempfile
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -82,26 +88,30 @@ class _Model:
     metadata: dict
 
 
-def load_speak_model(path: str | Path) -> _Model:
+def load_speak_model(path: str | Path, *, what: str = "--model") -> _Model:
     """Read a model file and check it can drive ``hmjax speak``.
 
+    ``what`` names the file's origin in messages (``--model``, ``cached model``).
+
     Raises:
-        SpeakError: not an hmjax model, or one without the voice and its speech
-            normalisation in its metadata, or not 6-d speech / 3-d head.
+        SpeakError: no such file, not a readable hmjax model (the reason from
+            :func:`hmjax.load`), or one without the voice and its speech normalisation in
+            its metadata, or not 6-d speech / 3-d head.
     """
     import hmjax
     from hmjax.features import SpeechNormaliser
+    from hmjax.io import ModelFileError
 
     path = Path(path)
     try:
         params, meta = hmjax.load(path)
-    except FileNotFoundError as err:
-        raise SpeakError(f"--model {path}: no such file") from err
-    except ValueError as err:
-        raise SpeakError(f"--model {path}: {err}") from err
+    except FileNotFoundError:
+        raise SpeakError(f"{what} {path}: no such file") from None
+    except ModelFileError as err:
+        raise SpeakError(f"{what} {path}: {err.problem}") from None
     if params.speech_means.shape[1] != 6 or params.head_means.shape[1] != 3:
         raise SpeakError(
-            f"--model {path}: a model of {params.speech_means.shape[1]}-d speech and "
+            f"{what} {path}: a model of {params.speech_means.shape[1]}-d speech and "
             f"{params.head_means.shape[1]}-d head; hmjax speak needs prosody (6) -> angles (3)"
         )
     voice, group = meta.get("voice"), meta.get("voice_group")
@@ -121,7 +131,7 @@ def load_speak_model(path: str | Path) -> _Model:
                 why = f"its normalisation has no statistics for voice group {group!r}"
     if why:
         raise SpeakError(
-            f"--model {path}: an hmjax model, but not one for `hmjax speak`: {why}. Use a "
+            f"{what} {path}: an hmjax model, but not one for `hmjax speak`: {why}. Use a "
             "model made by hmjax.modelcache (the default without --model), or save yours "
             "with hmjax.modelcache.speak_metadata(...) as metadata"
         )
@@ -184,6 +194,53 @@ def _save_motion(path: Path, angles: np.ndarray, metadata: dict) -> Path:
     return path
 
 
+MAX_SIZE = 4096  # pixels per panel
+MAX_MINUTES = 24 * 60.0  # a day of simulated audio for a default model
+
+
+def _number(value, name: str, *, integer: bool = False):
+    """``value`` if it is a real (whole) number, not a bool or a string; else SpeakError."""
+    kinds = numbers.Integral if integer else numbers.Real
+    if isinstance(value, bool) or not isinstance(value, kinds):
+        kind = "a whole number" if integer else "a number"
+        raise SpeakError(f"{name} must be {kind}, got {value!r}")
+    return value
+
+
+def _check_options(size, video_fps, smooth_hz, minutes) -> float | None:
+    """Refuse bad values of the numeric options before any work; returns the smoothing
+    cutoff (``None``: no smoothing)."""
+    size = _number(size, "size (--size)", integer=True)
+    if not 16 <= size <= MAX_SIZE or size % 2:
+        raise SpeakError(f"size (--size) must be even pixels in 16..{MAX_SIZE}, got {size}")
+    video_fps = _number(video_fps, "video_fps (--fps)")
+    if not 0 < video_fps <= FPS:  # also refuses NaN
+        raise SpeakError(
+            f"video_fps (--fps) must be in (0, {FPS:g}] (the motion's rate), got {video_fps}"
+        )
+    if smooth_hz is not None:
+        smooth_hz = _number(smooth_hz, "smooth_hz (--smooth-hz)")
+        if not (smooth_hz == 0 or 0 < smooth_hz < FPS / 2):
+            raise SpeakError(
+                f"smooth_hz (--smooth-hz) must be 0 (none) or in (0, {FPS / 2:g}) Hz (below "
+                f"Nyquist at {FPS:g} fps), got {smooth_hz}"
+            )
+    if minutes is not None:
+        minutes = _number(minutes, "minutes (--minutes)")
+        if not 0 < minutes <= MAX_MINUTES:
+            raise SpeakError(f"minutes (--minutes) must be in (0, {MAX_MINUTES:g}], got {minutes}")
+    return float(smooth_hz) if smooth_hz else None
+
+
+def _names(values, name: str) -> list:
+    """A list of paths or names; a lone string (whose letters would be iterated) refused."""
+    if values is None:
+        return []
+    if isinstance(values, str | os.PathLike) or not isinstance(values, Sequence):
+        raise SpeakError(f"{name} must be a list, got {values!r}")
+    return list(values)
+
+
 def speak(
     text: str,
     out_dir: str | Path,
@@ -203,22 +260,29 @@ def speak(
 ) -> SpeakResult:
     """Speak ``text`` with a TTS voice and write its head motion and video to ``out_dir``.
 
+    Every argument, the model files and the output folder are checked before any work
+    (TTS, training). The files are written to a hidden folder inside ``out_dir`` and moved
+    into place at the end (:func:`hmjax.files.staged_folder`): a failure or interruption
+    part-way leaves none of this run's files.
+
     Args:
         text: the sentence(s).
         out_dir: output folder (created).
         voice: ``female``, ``male`` or ``BACKEND:VOICE`` (:func:`hmjax.tts.voices.resolve_voice`);
             default the models' voice, else ``female``.
         models: model files (one panel each); empty: the cached default models of
-            ``conditions`` (trained on first use).
+            ``conditions`` (trained on first use; rebuilt if unreadable).
         conditions: default-model conditions (``C1``, ``C2``, ``C3-1``, ``C3-2``; default
             ``("C3-1",)``); with several, one labelled side-by-side video.
         separate: one video per condition instead of side by side.
         video, bvh: write the mp4 / the BVH files.
-        size, video_fps: video panel size (pixels) and frame rate.
+        size, video_fps: video panel size (even pixels, 16 to 4096) and frame rate (at
+            most the motion's 120 fps).
         smooth_hz: zero-phase low-pass of the synthesized angles (MMSE jumps when the
-            posterior switches state; 4 Hz keeps nods and turns); ``None``: raw output.
+            posterior switches state; 4 Hz keeps nods and turns), below 60 Hz; ``None`` or
+            0: raw output.
         minutes: size of the simulated corpus of a default model (default
-            :data:`hmjax.modelcache.DEFAULT_MINUTES`).
+            :data:`hmjax.modelcache.DEFAULT_MINUTES`; at most a day).
         progress: progress bars while a default model trains.
         log: where progress messages go (``print``; ``None``: silent).
 
@@ -226,14 +290,15 @@ def speak(
         :class:`SpeakResult` with the paths written.
 
     Raises:
-        SpeakError: empty/word-less text, unknown voice, wrong model file, unwritable
-            output folder, or a TTS failure.
+        SpeakError: a bad option value, empty/word-less text, unknown voice, wrong model
+            file, unwritable output folder, or a TTS failure.
         hmjax.render.RenderError: ffmpeg missing or failing.
     """
     import jax
 
     import hmjax
     from hmjax import modelcache
+    from hmjax.files import staged_folder
     from hmjax.render import ffmpeg_exe, render_video, write_bvh
     from hmjax.tts import TTSError, synthesize
     from hmjax.tts.voices import resolve_voice
@@ -241,13 +306,20 @@ def speak(
     log = log or (lambda *_: None)
     started = time.perf_counter()
     seconds: dict[str, float] = {}
+    smooth_hz = _check_options(size, video_fps, smooth_hz, minutes)
+    models, conditions = _names(models, "models"), _names(conditions, "conditions")
+    if not isinstance(out_dir, str | os.PathLike):
+        raise SpeakError(f"the output folder must be a path, got {out_dir!r}")
+    if voice is not None and not isinstance(voice, str):
+        raise SpeakError(f"voice must be a name, got {voice!r}")
     text = _check_text(text)
-    out_dir = _check_out(Path(out_dir))
     if models and conditions:
         raise SpeakError("give --model files or --condition names, not both")
-    if minutes is not None and not (np.isfinite(minutes) and minutes > 0):
-        raise SpeakError(f"minutes must be a positive number, got {minutes!r}")
-    conditions = list(conditions or ([] if models else ["C3-1"]))
+    conditions = conditions or ([] if models else ["C3-1"])
+    if not models:
+        unknown = [c for c in conditions if c not in modelcache.CONDITIONS]
+        if unknown:
+            raise SpeakError(f"unknown condition(s) {unknown}; choose from {modelcache.CONDITIONS}")
     loaded = [load_speak_model(m) for m in models]
     if loaded:
         voices = sorted({m.voice for m in loaded})
@@ -263,102 +335,107 @@ def speak(
             f"--model {loaded[0].path} is adapted to voice {loaded[0].voice}, not "
             f"{chosen.label}; pass --voice {loaded[0].voice} or a model of that voice"
         )
-    if not loaded:
-        unknown = [c for c in conditions if c not in modelcache.CONDITIONS]
-        if unknown:
-            raise SpeakError(f"unknown condition(s) {unknown}; choose from {modelcache.CONDITIONS}")
     labels = [m.condition for m in loaded] if loaded else list(dict.fromkeys(conditions))
     if len(set(labels)) != len(labels):
         raise SpeakError(f"two models have the same condition label: {labels}")
     if video:
         ffmpeg_exe()  # fail before the slow steps
-    tick = time.perf_counter()
-    try:
-        waveform, sample_rate, _ = synthesize(text, chosen.name, chosen.backend)
-    except TTSError as err:
-        raise SpeakError(f"TTS ({chosen.label}): {err}") from None
-    seconds["tts"] = time.perf_counter() - tick
-    tick = time.perf_counter()
-    if not loaded:
-        options = {"minutes": minutes} if minutes is not None else {}
-        for condition in labels:
-            path = modelcache.default_model(
-                chosen, condition, progress=progress, log=log, **options
-            )
-            loaded.append(load_speak_model(path))
-    seconds["model"] = time.perf_counter() - tick
-    import soundfile as sf
+    out_dir = _check_out(Path(out_dir))
+    with staged_folder(out_dir) as stage:
+        tick = time.perf_counter()
+        try:
+            waveform, sample_rate, _ = synthesize(text, chosen.name, chosen.backend)
+        except TTSError as err:
+            raise SpeakError(f"TTS ({chosen.label}): {err}") from None
+        seconds["tts"] = time.perf_counter() - tick
+        tick = time.perf_counter()
+        if not loaded:
+            options = {"minutes": minutes} if minutes is not None else {}
+            for condition in labels:
+                path = modelcache.default_model(
+                    chosen, condition, progress=progress, log=log, **options
+                )
+                loaded.append(load_speak_model(path, what="cached model"))
+        seconds["model"] = time.perf_counter() - tick
+        import soundfile as sf
 
-    from hmjax.features import read_wav
+        from hmjax.features import read_wav
 
-    wav = out_dir / "speech.wav"
-    sf.write(wav, np.clip(waveform, -1, 1), sample_rate, subtype="PCM_16")
-    waveform, sample_rate = read_wav(wav)  # the motion follows exactly what is heard
-    tick = time.perf_counter()
-    speech = {}
-    for m in loaded:  # models of one voice share features unless their options differ
-        if _feature_key(m) not in speech:
-            speech[_feature_key(m)] = _features(waveform, sample_rate, m)
-    seconds["features"] = time.perf_counter() - tick
-    tick = time.perf_counter()
-    angles = {}
-    for m in loaded:
-        method = (m.metadata.get("synthesis") or {}).get("method", "mmse")
-        key = jax.random.key(0) if method == "sample" else None
-        angles[m.condition] = hmjax.synthesize(
-            m.params, [speech[_feature_key(m)]], method, key, smooth_hz=smooth_hz or None
-        )[0]
-    seconds["synthesis"] = time.perf_counter() - tick
-    single = len(loaded) == 1
-    stem = lambda c: "head" if single else f"head_{_safe(c)}"
-    motion, bvh_files, videos = {}, {}, {}
-    tick = time.perf_counter()
-    for m in loaded:
-        meta = {
-            "text": text,
-            "voice": chosen.label,
-            "condition": m.condition,
-            "model": str(m.path),
-            "angles": ["pitch", "yaw", "roll"],
-            "units": "degrees",
-            "fps": FPS,
-            "smooth_hz": smooth_hz or None,
-            "corpus": m.metadata.get("corpus"),
-        }
-        motion[m.condition] = _save_motion(
-            out_dir / f"{stem(m.condition)}.npz", angles[m.condition], meta
-        )
-        if bvh:
-            bvh_files[m.condition] = write_bvh(
-                out_dir / f"{stem(m.condition)}.bvh", angles[m.condition], FPS
+        wav = stage / "speech.wav"
+        sf.write(wav, np.clip(waveform, -1, 1), sample_rate, subtype="PCM_16")
+        waveform, sample_rate = read_wav(wav)  # the motion follows exactly what is heard
+        tick = time.perf_counter()
+        speech = {}
+        for m in loaded:  # models of one voice share features unless their options differ
+            if _feature_key(m) not in speech:
+                speech[_feature_key(m)] = _features(waveform, sample_rate, m)
+        seconds["features"] = time.perf_counter() - tick
+        tick = time.perf_counter()
+        angles = {}
+        for m in loaded:
+            method = (m.metadata.get("synthesis") or {}).get("method", "mmse")
+            key = jax.random.key(0) if method == "sample" else None
+            angles[m.condition] = hmjax.synthesize(
+                m.params, [speech[_feature_key(m)]], method, key, smooth_hz=smooth_hz
+            )[0]
+        seconds["synthesis"] = time.perf_counter() - tick
+        single = len(loaded) == 1
+        stem = lambda c: "head" if single else f"head_{_safe(c)}"
+        motion, bvh_files, videos = {}, {}, {}
+        tick = time.perf_counter()
+        for m in loaded:
+            meta = {
+                "text": text,
+                "voice": chosen.label,
+                "condition": m.condition,
+                "model": str(m.path),
+                "angles": ["pitch", "yaw", "roll"],
+                "units": "degrees",
+                "fps": FPS,
+                "smooth_hz": smooth_hz,
+                "corpus": m.metadata.get("corpus"),
+            }
+            motion[m.condition] = _save_motion(
+                stage / f"{stem(m.condition)}.npz", angles[m.condition], meta
             )
-    seconds["bvh"] = time.perf_counter() - tick
-    tick = time.perf_counter()
-    if video:
-        if single or not separate:
-            videos["side-by-side" if not single else labels[0]] = render_video(
-                out_dir / "video.mp4",
-                [angles[c] for c in labels],
-                FPS,
-                wav,
-                labels=None if single else labels,
-                size=size,
-                video_fps=video_fps,
-            )
-        else:
-            for c in labels:
-                videos[c] = render_video(
-                    out_dir / f"video_{_safe(c)}.mp4",
-                    angles[c],
+            if bvh:
+                bvh_files[m.condition] = write_bvh(
+                    stage / f"{stem(m.condition)}.bvh", angles[m.condition], FPS
+                )
+        seconds["bvh"] = time.perf_counter() - tick
+        tick = time.perf_counter()
+        if video:
+            if single or not separate:
+                videos["side-by-side" if not single else labels[0]] = render_video(
+                    stage / "video.mp4",
+                    [angles[c] for c in labels],
                     FPS,
                     wav,
+                    labels=None if single else labels,
                     size=size,
                     video_fps=video_fps,
                 )
-    seconds["video"] = time.perf_counter() - tick
+            else:
+                for c in labels:
+                    videos[c] = render_video(
+                        stage / f"video_{_safe(c)}.mp4",
+                        angles[c],
+                        FPS,
+                        wav,
+                        size=size,
+                        video_fps=video_fps,
+                    )
+        seconds["video"] = time.perf_counter() - tick
     seconds["total"] = time.perf_counter() - started
+    final = lambda files: {k: out_dir / p.name for k, p in files.items()}
     return SpeakResult(
-        wav, motion, bvh_files, videos, chosen.label, {m.condition: m.path for m in loaded}, seconds
+        out_dir / wav.name,
+        final(motion),
+        final(bvh_files),
+        final(videos),
+        chosen.label,
+        {m.condition: m.path for m in loaded},
+        seconds,
     )
 
 
@@ -415,28 +492,54 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
+class _Terminated(SystemExit):
+    """SIGTERM, raised in the main thread so that every ``finally`` (the staging folder's
+    removal, a temporary file's) runs before the process exits."""
+
+
+@contextmanager
+def _exit_on_sigterm() -> Iterator[None]:
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signal handlers can only be set in the main thread
+        return
+
+    def handler(signum, frame):
+        raise _Terminated(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run ``hmjax speak``; 0 on success, 2 on bad input or a missing tool."""
+    """Run ``hmjax speak``; 0 on success, 2 on bad input or a missing tool, 143 on SIGTERM
+    (nothing of the run left in the output folder)."""
     from hmjax.render import RenderError
 
     try:
-        result = speak(
-            args.text,
-            args.out,
-            voice=args.voice,
-            models=args.model,
-            conditions=args.condition,
-            separate=args.separate,
-            video=not args.no_video,
-            size=args.size,
-            video_fps=args.fps,
-            smooth_hz=args.smooth_hz,
-            minutes=args.minutes,
-            progress=not args.quiet,
-        )
+        with _exit_on_sigterm():
+            result = speak(
+                args.text,
+                args.out,
+                voice=args.voice,
+                models=args.model,
+                conditions=args.condition,
+                separate=args.separate,
+                video=not args.no_video,
+                size=args.size,
+                video_fps=args.fps,
+                smooth_hz=args.smooth_hz,
+                minutes=args.minutes,
+                progress=not args.quiet,
+            )
     except (SpeakError, RenderError) as err:
         print(f"hmjax speak: error: {err}", file=sys.stderr)
         return 2
+    except _Terminated as stop:
+        print("hmjax speak: terminated by SIGTERM", file=sys.stderr)
+        return stop.code
     files = [result.wav, *result.motion.values(), *result.bvh.values(), *result.video.values()]
     print(f"hmjax speak: {result.voice}, {', '.join(result.models)}: wrote")
     for path in files:

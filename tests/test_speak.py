@@ -199,7 +199,7 @@ def test_read_only_output_folder_is_a_clear_error(tmp_path, female_model):
 
 
 @pytest.mark.slow
-def test_default_model_is_trained_once_and_cached(tmp_path, monkeypatch):
+def test_default_model_is_trained_once_and_cached(tmp_path, monkeypatch, capsys):
     """No --model: a (tiny) SIMULATED corpus, the parallel corpus, M1 + MAP; then reuse."""
     monkeypatch.setenv("HMJAX_CACHE_DIR", str(tmp_path / "cache"))
     messages: list[str] = []
@@ -227,6 +227,12 @@ def test_default_model_is_trained_once_and_cached(tmp_path, monkeypatch):
     again = speak(TEXT, tmp_path / "two", minutes=0.2, video=False, log=messages.append)
     assert messages == [] and again.models == {"C3-1": model}  # C3-1 is the default
     assert model.stat().st_mtime_ns == stamp  # reused, not retrained
+    # A damaged cached model (a truncated write) is reported and trained again.
+    model.write_bytes(model.read_bytes()[:1000])
+    capsys.readouterr()
+    third = speak(TEXT, tmp_path / "three", minutes=0.2, video=False, progress=False, log=None)
+    assert capsys.readouterr().err.startswith(f"hmjax speak: cached model {model} is unreadable")
+    assert third.models == {"C3-1": model} and hmjax.load(model)[1]["condition"] == "C3-1"
 
 
 # --- bad input: checked before any work; no partial output set
