@@ -272,7 +272,7 @@ _BAD = {
             (r / "bvh_frame_time.headpose.csv").unlink(),
             write_bvh(r / "bvh_frame_time.bvh", {"Head": _CHANNELS}, np.zeros((120, 9)), 1e30),
         ),
-        "unreadable BVH",
+        "no valid 'Frame Time:'",
         "bvh_frame_time.bvh",
     ),
     "random_textgrid": (

@@ -340,7 +340,7 @@ _CHANNELS = ["Zrotation", "Xrotation", "Yrotation"]
 def test_bad_bvh(tmp_path):
     data = np.zeros((60, 9))
     path = write_bvh(tmp_path / "a.bvh", {"Head": _CHANNELS}, data, 1e30)
-    with pytest.raises(BadInputError, match="unreadable BVH") as err:
+    with pytest.raises(BadInputError, match="no valid 'Frame Time:'") as err:
         read_bvh(path)
     assert err.value.path == path
     flip = data.copy()

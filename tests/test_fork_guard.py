@@ -5,8 +5,10 @@ import subprocess
 import sys
 
 import conftest
+import pytest
 
 
+@pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")  # forks on purpose
 def test_guard_sees_a_bare_fork_and_a_preexec_subprocess_but_not_exec():
     import jax.numpy as jnp
 

@@ -327,8 +327,11 @@ BAD_MODEL_FILES = {  # case -> (how the file is made, what the error says)
 
 
 def bad_model_file(case, folder, params) -> Path:
-    """Make the broken model file of ``case`` in ``folder``."""
-    good = hmjax.save(folder / "good.npz", params)
+    """Make the broken model file of ``case`` in ``folder`` (from a float32 model, which the
+    cases are written for, also when the tests run in float64)."""
+    good = hmjax.save(
+        folder / "good.npz", hmjax.JDBNParams(*(np.asarray(a, np.float32) for a in params))
+    )
     make, _ = BAD_MODEL_FILES[case]
     path = folder / f"bad-{case}.npz"
     make(good, path)

@@ -272,7 +272,7 @@ def read_bvh(path: str | Path, **options) -> HeadMotion:
         head = _read_bvh(path, **options)
     except BadInputError:
         raise
-    except (ArithmeticError, ValueError) as err:  # e.g. "Frame Time: 1e30" divides by 0
+    except (ArithmeticError, ValueError) as err:  # a header value it cannot compute with
         raise BadInputError(path, f"unreadable BVH ({type(err).__name__}: {err})") from err
     _check_excursion(head.angles, head.fps, path)
     return head
