@@ -195,19 +195,22 @@ def test_bad_state_counts(model, num_states):
 
 def test_constant_dimension_trains_on_the_floor(rng):
     """A dimension that never changes (a dead sensor) has zero variance: the covariance
-    floor is relative to the batch variance, so it is refused or trained finitely."""
+    floor keeps every state's variance positive, EM stays finite and monotone, and a
+    frame off that constant still gets finite posteriors."""
     speech = [rng.normal(size=(150, 6)) for _ in range(3)]
     head = [rng.normal(size=(150, 3)) for _ in range(3)]
     for x in speech:
         x[:, 2] = 1.0
-    try:
-        params = hmjax.init_lbg(jax.random.key(0), speech, head, 3)
-        params, info = hmjax.fit(params, speech, head, 3)
-    except ValueError as error:  # includes NumericalError
-        assert "covariance" in str(error) or "constant" in str(error) or "non-finite" in str(error)
-    else:
-        assert np.isfinite(info.log_likelihoods).all()
-        assert all(np.isfinite(np.asarray(a)).all() for a in params)
+    params = hmjax.init_lbg(jax.random.key(0), speech, head, 3)
+    params, info = hmjax.fit(params, speech, head, 3)
+    assert np.isfinite(info.log_likelihoods).all()
+    assert (np.diff(info.log_likelihoods) >= -1e-3 * np.abs(info.log_likelihoods[1:])).all()
+    assert (np.asarray(params.speech_covs)[:, 2, 2] > 0).all()
+    off = speech[0].copy()
+    off[:, 2] = 1.5
+    post = hmjax.posteriors(params, [off])[0]
+    assert np.isfinite(post).all()
+    np.testing.assert_allclose(post.sum(1), 1.0, rtol=1e-5)
 
 
 def test_numerical_error_is_a_value_error():
