@@ -32,7 +32,9 @@ __all__ = ["FORMAT", "FORMAT_VERSION", "ModelFileError", "load", "read_header", 
 FORMAT = "hmjax-jdbn"
 FORMAT_VERSION = 1
 _DIMS = ("num_states", "speech_dim", "head_dim")
-# What reading a damaged zip can raise (RuntimeError: an encrypted entry).
+# What zipfile raises on a damaged or foreign zip: RuntimeError for an encrypted entry,
+# and zipfile's own NotImplementedError for a compression method it does not support
+# (a corrupt method field), which is a bad file here, not missing code.
 _ZIP_ERRORS = (zipfile.BadZipFile, EOFError, OSError, RuntimeError, NotImplementedError, zlib.error)
 _MAX_DEFLATE_RATIO = 1032  # deflate cannot expand data more than this
 

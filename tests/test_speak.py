@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import soundfile as sf
+from bad_model_files import BAD_MODEL_FILES, bad_model_file
 from optional_tools import require_tts_wheels
 from reference import random_params
-from test_io import BAD_MODEL_FILES, bad_model_file
 
 require_tts_wheels()
 
