@@ -22,7 +22,9 @@ demo: $(STAMP)
 CORE_TESTS := tests/test_inference.py tests/test_em.py tests/test_vq.py tests/test_batching.py \
 	tests/test_synthesis.py tests/test_io.py tests/test_adapt.py tests/test_unconstrained.py
 
+# lint-imports: the layering contracts in pyproject.toml (imports point down the data flow).
 test: $(STAMP)
+	$(VENV)/bin/lint-imports
 	$(PY) -m pytest -n 2 $(PYTEST_ARGS)
 	JAX_ENABLE_X64=1 $(PY) -m pytest -n 2 -q $(CORE_TESTS)
 
@@ -52,8 +54,9 @@ notebooks-strip: $(STAMP)
 	$(PY) tools/notebooks.py strip
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check hmjax experiments tests benchmarks
-	$(VENV)/bin/ruff format --check hmjax experiments tests benchmarks
+	$(VENV)/bin/lint-imports
+	$(VENV)/bin/ruff check hmjax experiments tests benchmarks tools
+	$(VENV)/bin/ruff format --check hmjax experiments tests benchmarks tools
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -59,12 +59,13 @@ def run_hmjax(data, params_file, iters):
     import hmjax
 
     params, _ = hmjax.load(params_file)
+    mesh = hmjax.devices.lanes_mesh()  # every host device (None: one)
     frames, lengths = data["frames"], data["lengths"]
     bounds = np.cumsum(lengths)[:-1]
     speech = np.split(frames[:, :DS], bounds)
     head = np.split(frames[:, DS:], bounds)
     t0 = time.perf_counter()
-    batch, layout = hmjax.pack(speech, head)
+    batch, layout = hmjax.pack(speech, head, mesh=mesh)
     jax.block_until_ready(batch)
     pack_s = time.perf_counter() - t0
     reg, min_count = np.float32(1e-3), np.float32(1e-3)
@@ -73,10 +74,10 @@ def run_hmjax(data, params_file, iters):
     p = params
     for _ in range(iters + 1):  # the first call compiles
         t0 = time.perf_counter()
-        p, ll = hmjax.em_step(p, batch, features, reg, min_count)
+        p, info = hmjax.em_step(p, batch, features, reg, min_count, mesh=mesh)
         jax.block_until_ready(p)
         times.append(time.perf_counter() - t0)
-        logliks.append(float(ll))
+        logliks.append(float(info.marginal_loglik))
     compile_s = times[0] - float(np.median(times[1:]))
     times = times[1:]
     finite = bool(np.all(np.isfinite(logliks)) and all(np.isfinite(np.asarray(x)).all() for x in p))

@@ -1,14 +1,7 @@
 # Figure 2 (Sec. 5.1): one state count of the states x iterations grid per job.
-#   python experiments/sweep.py -m model.num_states=range(8,28,2) eval.fold=0,1,2,3,4
+#   python experiments/sweep.py -m conditions.num_states=range(8,28,2) eval.fold=0,1,2,3,4
 defaults:
-  - data: demo
-  - features: paper
-  - model: jdbn
-  - train: paper
-  - adapt: paper
-  - eval: paper
-  - launcher: basic
-  - paths: default
+  - protocol
   - _self_
   - experiment: null
 
@@ -18,12 +11,3 @@ grid: true
 # Skip the units (CV folds, grid state counts) whose part is already written for this
 # config hash, so a killed run resumes; resume=false recomputes every unit.
 resume: true
-
-hydra:
-  run:
-    dir: ${paths.output_dir}/hydra/${now:%Y-%m-%d_%H-%M-%S}
-  sweep:
-    dir: ${paths.output_dir}/hydra/multirun-${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.num}
-  job:
-    chdir: false

@@ -34,7 +34,7 @@ _EXPORTS = {
     "JDBNParams": "hmjax.params",
     "check_params": "hmjax.params",
     "make_params": "hmjax.params",
-    "speak": "hmjax.speaking",
+    "speak": "hmjax.agent",
     "synthesize": "hmjax.synthesis",
     "CovarianceFloor": "hmjax.unconstrained",
     "GradientFitInfo": "hmjax.unconstrained",
@@ -73,7 +73,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs
     from hmjax.em import FitInfo, SuffStats, e_step, em_step, fit, fit_batch, m_step
     from hmjax.io import load, save
     from hmjax.params import JDBNParams, check_params, make_params
-    from hmjax.speaking import speak
     from hmjax.synthesis import synthesize
     from hmjax.unconstrained import (
         CovarianceFloor,

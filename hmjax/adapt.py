@@ -44,8 +44,9 @@ batch variance) is added to the data term, i.e. weighted by $1 - w_i$, so ``prio
 reproduces the prior exactly and ``prior_weight=0`` the EM M-step exactly. A state with no
 adaptation frames (count below ``min_state_count``) keeps its current speech Gaussian.
 
-``adapt_step(params, batch, features, prior, options) -> (params, log p)`` has the shape of
-:func:`hmjax.em.em_step` and compiles once per batch shape; :func:`adapt` runs iterations and
+``adapt_step(params, batch, features, prior, options) -> (params, StepInfo)`` is
+:func:`hmjax.em.em_step` with a MAP update (:class:`MAPUpdate`, from :func:`map_means` or
+:func:`map_means_covs`) and compiles once per batch shape; :func:`adapt` runs iterations and
 returns the per-iteration parameters like :func:`hmjax.fit`. C3-1 of the paper is
 ``update_covs=False`` with 4 iterations, C3-2 ``update_covs=True`` with 2.
 """
@@ -53,32 +54,38 @@ returns the per-iteration parameters like :func:`hmjax.fit`. C3-1 of the paper i
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from functools import partial
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from jax.sharding import Mesh
+from jax.typing import ArrayLike
 
-from hmjax.batching import Batch, check_dims, check_sequences, pack, replicate
+from hmjax.batching import Batch, check_dims, check_sequences, pack
 from hmjax.em import (
     FitInfo,
+    StepInfo,
     SuffStats,
-    _sharded_e_step,
-    check_num_iters,
-    covariance_floor,
-    e_step,
     iterate,
+    stats_covariance_floor,
+    step,
 )
-from hmjax.emissions import Features, featurize
+from hmjax.emissions import Features
 from hmjax.params import JDBNParams, check_params
 
 __all__ = [
     "COVARIANCE_FORMS",
     "GaussianPrior",
     "MAPOptions",
+    "MAPResult",
+    "MAPUpdate",
     "adapt",
     "adapt_batch",
     "adapt_step",
+    "map_means",
+    "map_means_covs",
     "map_update",
     "prior_weights",
 ]
@@ -98,13 +105,13 @@ class GaussianPrior(NamedTuple):
 
 
 class MAPOptions(NamedTuple):
-    """Static options of a MAP step (hashable; a ``jit`` static argument).
+    r"""Static options of a MAP step (hashable; a ``jit`` static argument).
 
     Attributes:
         prior_weight: $n_p / (n_p + n)$, the same for every state (paper: 0.5). Ignored
             when ``relevance`` is set.
-        relevance: $\\tau$ of the relevance-factor form, $n_p = \\tau$ (state-dependent
-            weight $\\tau / (\\tau + n_i)$); ``None``: the fixed weight.
+        relevance: $\tau$ of the relevance-factor form, $n_p = \tau$ (state-dependent
+            weight $\tau / (\tau + n_i)$); ``None``: the fixed weight.
         update_covs: adapt covariances too (C3-2) or only means (C3-1).
         covariance_form: ``"paper"`` (Eq. 2) or ``"normal_wishart"``.
         covariance_reg: floor scale, as in :func:`hmjax.em.m_step`.
@@ -134,6 +141,18 @@ class MAPOptions(NamedTuple):
 DEFAULT_OPTIONS = MAPOptions()
 
 
+class MAPResult(NamedTuple):
+    """What :func:`map_update` returns.
+
+    Attributes:
+        params: the adapted parameters.
+        prior_weights: the per-state prior weights $w_i$ used, ``(K,)``.
+    """
+
+    params: JDBNParams
+    prior_weights: jax.Array
+
+
 def prior_weights(state_counts, options: MAPOptions):
     r"""$w_i = n_p / (n_p + n_i)$ per state: fixed, or $\tau / (\tau + n_i)$."""
     counts = jnp.asarray(state_counts)
@@ -145,7 +164,7 @@ def prior_weights(state_counts, options: MAPOptions):
 
 def map_update(
     params: JDBNParams, stats: SuffStats, prior: GaussianPrior, options: MAPOptions
-) -> tuple[JDBNParams, jax.Array]:
+) -> MAPResult:
     """The closed-form MAP update of the speech Gaussians (Eqs. 1-2) from E-step statistics.
 
     Args:
@@ -155,7 +174,7 @@ def map_update(
         options: :class:`MAPOptions`.
 
     Returns:
-        The adapted parameters and the per-state prior weights ``(K,)`` used.
+        The adapted parameters and the per-state prior weights used (:class:`MAPResult`).
     """
     counts = stats.state_counts
     ok = counts > options.min_state_count
@@ -163,20 +182,17 @@ def map_update(
     w = prior_weights(counts, options)
     center = stats.speech.center
     mean_c = stats.speech.sum / safe[:, None]  # x̄_i - c
-    xbar = center + mean_c
+    xbar = center[None, :] + mean_c
     # Eq. 1: mu = (n_p mu_p + n x̄) / (n_p + n) = w mu_p + (1 - w) x̄
     means = w[:, None] * prior.means + (1.0 - w[:, None]) * xbar
     means = jnp.where(ok[:, None], means, params.speech_means)
     covs = params.speech_covs
-    if options.update_covs is not False:  # True, or a traced flag (see adapt_step)
-        total = jnp.sum(counts)
-        global_mean = stats.speech.sum.sum(0) / total
-        global_var = jnp.diagonal(stats.speech.sumsq.sum(0)) / total - global_mean**2
-        floor = jnp.diag(covariance_floor(global_var, options.covariance_reg))
+    if options.update_covs is not False:  # True, or a traced flag (see MAPUpdate)
+        floor = jnp.diag(stats_covariance_floor(stats.speech, counts, options.covariance_reg))
         d_prior = prior.means - means
         d_data = xbar - means
         outer = lambda d: d[:, :, None] * d[:, None, :]
-        data = outer(d_data) + floor
+        data = outer(d_data) + floor[None]
         if options.covariance_form == "normal_wishart":
             scatter = stats.speech.sumsq / safe[:, None, None] - outer(mean_c)  # S_i / n_i
             data = data + scatter
@@ -185,14 +201,50 @@ def map_update(
         new = 0.5 * (new + jnp.swapaxes(new, -1, -2))
         update = jnp.logical_and(options.update_covs, ok)
         covs = jnp.where(update[:, None, None], new, params.speech_covs)
-    return params._replace(speech_means=means, speech_covs=covs), w
+    return MAPResult(params._replace(speech_means=means, speech_covs=covs), w)
 
 
-@partial(jax.jit, static_argnames=("options", "sharded"))
-def _adapt_step(params, batch, features, prior, options, update_covs, sharded):
-    stats = (_sharded_e_step if sharded else e_step)(params, batch, features)
-    new, _ = map_update(params, stats, prior, options._replace(update_covs=update_covs))
-    return new, stats.marginal_loglik
+@partial(
+    jax.tree_util.register_dataclass,
+    data_fields=["prior", "update_covs"],
+    meta_fields=["options"],
+)
+@dataclass(frozen=True)
+class MAPUpdate:
+    """The MAP update (:func:`map_update`) as ``update(params, stats) -> params``.
+
+    A pytree: the prior and the ``update_covs`` flag are traced, so C3-1 (means only) and
+    C3-2 (means and covariances) share one compilation of :func:`hmjax.em.step`; the
+    other options are static. Make one with :func:`map_means` or :func:`map_means_covs`.
+    """
+
+    prior: GaussianPrior
+    update_covs: ArrayLike
+    options: MAPOptions = DEFAULT_OPTIONS
+
+    def __call__(self, params: JDBNParams, stats: SuffStats) -> JDBNParams:
+        options = self.options._replace(update_covs=self.update_covs)
+        return map_update(params, stats, self.prior, options).params
+
+
+def _map(prior: GaussianPrior, options: MAPOptions, update_covs: bool) -> MAPUpdate:
+    static = options.check()._replace(update_covs=True)  # the covariance branch is traced
+    return MAPUpdate(prior, jnp.asarray(update_covs), static)
+
+
+def map_means(prior: GaussianPrior, options: MAPOptions = DEFAULT_OPTIONS) -> MAPUpdate:
+    """The MAP update of the speech means only (Eq. 1; the paper's C3-1)."""
+    return _map(prior, options, False)
+
+
+def map_means_covs(prior: GaussianPrior, options: MAPOptions = DEFAULT_OPTIONS) -> MAPUpdate:
+    """The MAP update of the speech means and covariances (Eqs. 1-2; the paper's C3-2)."""
+    return _map(prior, options, True)
+
+
+def _update(prior: GaussianPrior, options: MAPOptions) -> MAPUpdate:
+    """The update ``options.update_covs`` asks for."""
+    return (map_means_covs if options.update_covs else map_means)(prior, options)
 
 
 def adapt_step(
@@ -201,22 +253,19 @@ def adapt_step(
     features: Features | None,
     prior: GaussianPrior,
     options: MAPOptions = DEFAULT_OPTIONS,
-) -> tuple[JDBNParams, jax.Array]:
-    r"""One jitted MAP iteration: new parameters and $\log p$ of the batch under the old ones.
+    *,
+    mesh: Mesh | None = None,
+) -> tuple[JDBNParams, StepInfo]:
+    r"""One jitted MAP iteration: new parameters and a :class:`~hmjax.em.StepInfo` ($\log p$
+    of the batch under the old ones).
 
-    The same shape as :func:`hmjax.em.em_step`: compiles once per batch shape and option
-    set (``update_covs`` is traced: C3-1 and C3-2 share one compilation), and splits the
-    lanes over host devices when the batch is sharded.
+    The EM step (:func:`hmjax.em.step`) with a :class:`MAPUpdate`: compiles once per
+    batch shape and option set (``update_covs`` is traced: C3-1 and C3-2 share one
+    compilation); with a ``mesh``, splits the lanes over its devices.
     """
     if batch.head is None:
         raise ValueError("MAP adaptation needs the original head motion: the batch has none")
-    if features is None:
-        features = featurize(batch)
-    n = jax.local_device_count()
-    sharded = n > 1 and batch.mask.shape[1] % n == 0
-    flag = jnp.asarray(bool(options.update_covs))
-    static = options.check()._replace(update_covs=True)
-    return _adapt_step(params, batch, features, prior, static, flag, sharded)
+    return step(params, batch, features, _update(prior, options), mesh=mesh)
 
 
 def adapt_batch(
@@ -229,23 +278,24 @@ def adapt_batch(
     return_history: bool = False,
     progress: bool = False,
     features: Features | None = None,
+    mesh: Mesh | None = None,
 ) -> tuple[JDBNParams, FitInfo]:
     """``num_iters`` MAP iterations on a packed batch; the prior defaults to ``params``.
 
     ``features``: ``featurize(batch)``, when the caller keeps it for several runs.
+    ``mesh``: split the lanes over its devices (pack the batch with the same mesh).
     """
-    check_num_iters(num_iters)
-    dtype = batch.speech.dtype
-    params = replicate(JDBNParams(*(jnp.asarray(p, dtype) for p in params)))
+    if batch.head is None:
+        raise ValueError("MAP adaptation needs the original head motion: the batch has none")
     prior = GaussianPrior.from_params(params) if prior is None else prior
-    prior = replicate(GaussianPrior(*(jnp.asarray(p, dtype) for p in prior)))
-    features = featurize(batch) if features is None else features
     return iterate(
-        lambda p: adapt_step(p, batch, features, prior, options),
         params,
         batch,
         num_iters,
+        _update(prior, options),
         name="MAP adaptation",
+        mesh=mesh,
+        features=features,
         return_history=return_history,
         progress=progress,
     )
@@ -257,6 +307,8 @@ def adapt(
     head: Sequence,
     num_iters: int,
     options: MAPOptions | None = None,
+    *,
+    mesh: Mesh | None = None,
     **kwargs,
 ) -> tuple[JDBNParams, FitInfo]:
     """MAP-adapt a natural-speech jDBN to (synthetic speech, original head) sequences.
@@ -267,6 +319,7 @@ def adapt(
         head: the original ``(T_i, Dh)`` head motion of each utterance.
         num_iters: MAP iterations (paper: 4 for means only, 2 for means and covariances).
         options: :class:`MAPOptions` (default: prior weight 0.5, means only, Eq. 2).
+        mesh: split the lanes over its devices (:func:`hmjax.devices.lanes_mesh`).
         **kwargs: ``return_history``, ``progress`` (see :func:`adapt_batch`).
 
     Returns:
@@ -276,5 +329,5 @@ def adapt(
     speech, head = check_sequences(speech, head)
     check_params(params, where="prior model")
     check_dims(params, speech, head)
-    batch, _ = pack(speech, head, validate=False)
-    return adapt_batch(params, batch, num_iters, options or MAPOptions(), **kwargs)
+    batch, _ = pack(speech, head, validate=False, mesh=mesh)
+    return adapt_batch(params, batch, num_iters, options or MAPOptions(), mesh=mesh, **kwargs)

@@ -20,8 +20,10 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh
 from jaxtyping import Array, Bool, Float
 
+from hmjax.devices import LANES, lanes_sharding, mesh_size
 from hmjax.params import default_dtype
 
 
@@ -170,8 +172,8 @@ def plan_lanes(
             ``length_bits`` significant bits (at least 32).
         length_bits, lanes_bits: significant bits of the default lane length and of the
             number of lanes (in units of ``lane_multiple``).
-        lane_multiple: the number of lanes is a multiple of this (shards evenly over host
-            devices).
+        lane_multiple: the number of lanes is a multiple of this (:func:`lane_multiple`:
+            shards evenly over the devices of a mesh).
     """
     lengths = np.asarray(lengths, dtype=np.int64)
     longest = int(lengths.max())
@@ -204,8 +206,9 @@ def padding_fraction(layout: Layout) -> float:
     return 1.0 - layout.length.sum() / (layout.num_lanes * layout.lane_length)
 
 
-def _lane_multiple() -> int:
-    return math.lcm(8, jax.local_device_count())
+def lane_multiple(mesh: Mesh | None = None) -> int:
+    """The number of lanes :func:`pack` rounds to: a multiple of 8 and of the mesh size."""
+    return math.lcm(8, mesh_size(mesh))
 
 
 def pack(
@@ -215,15 +218,17 @@ def pack(
     lane_length: int | None = None,
     dtype=None,
     validate: bool = True,
+    mesh: Mesh | None = None,
 ) -> tuple[Batch, Layout]:
     """Validate and pack ``(T_i, D)`` sequences into a :class:`Batch`.
 
-    When several JAX devices are visible (see :mod:`hmjax.devices`), the lanes are sharded
-    over them so that each core runs its share of the scan.
+    With a ``mesh`` (:func:`hmjax.devices.lanes_mesh`) the lanes are sharded over its
+    devices, so that each core runs its share of the scan, and their number is a multiple
+    of the mesh size; with ``None`` (default) the batch lives on the default device.
     """
     if validate:
         speech, head = check_sequences(speech, head)
-    layout = plan_lanes([len(x) for x in speech], lane_length, lane_multiple=_lane_multiple())
+    layout = plan_lanes([len(x) for x in speech], lane_length, lane_multiple=lane_multiple(mesh))
     dtype = dtype or default_dtype()
     shape = (layout.lane_length, layout.num_lanes)
 
@@ -239,27 +244,22 @@ def pack(
         mask[o : o + n, b] = True
         starts[o, b] = True
     arrays = (fill(speech), None if head is None else fill(head), mask, starts)
-    return Batch(*_to_device(arrays)), layout
+    return Batch(*_to_device(arrays, mesh)), layout
 
 
-def _sharding(*spec):
-    mesh = jax.sharding.Mesh(np.array(jax.local_devices()), ("lanes",))
-    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec(*spec))
-
-
-def _to_device(arrays):
-    if jax.local_device_count() == 1:
+def _to_device(arrays, mesh):
+    if mesh is None:
         return [None if a is None else jnp.asarray(a) for a in arrays]
-    sharding = _sharding(None, "lanes")
+    sharding = lanes_sharding(mesh, None, LANES)
     return [None if a is None else jax.device_put(a, sharding) for a in arrays]
 
 
-def replicate(tree):
-    """``tree``'s arrays on every host device (no-op on one device): the sharding a jitted
-    step's outputs have, so that its first call and later calls compile once."""
-    if jax.local_device_count() == 1:
+def replicate(tree, mesh: Mesh | None = None):
+    """``tree``'s arrays on every device of ``mesh`` (unchanged for ``None``): the sharding
+    a jitted step's outputs have, so that its first call and later calls compile once."""
+    if mesh is None:
         return tree
-    return jax.device_put(tree, _sharding())
+    return jax.device_put(tree, lanes_sharding(mesh))
 
 
 def unpack(values, layout: Layout) -> list[np.ndarray]:

@@ -1,4 +1,4 @@
-"""EM for the jDBN: ``e_step`` -> sufficient statistics, closed-form ``m_step``, ``fit``.
+r"""EM for the jDBN: ``e_step`` -> sufficient statistics, closed-form ``m_step``, ``fit``.
 
 The E-step runs the scaled forward-backward of :mod:`hmjax.inference` over all lanes of a
 packed :class:`~hmjax.batching.Batch` at once and reduces the smoothed state probabilities
@@ -6,32 +6,38 @@ against the quadratic features of :mod:`hmjax.emissions`: one matrix product giv
 state's count, first and second moments, and another gives every frame's log-density. The
 M-step is the maximum-likelihood update (Rabiner 1989, eqs. 40a-c, 53) with a covariance
 regulariser. ``fit`` keeps the parameters after every iteration on request, so a sweep over
-"number of iterations" needs one run. With several host devices (:mod:`hmjax.devices`)
-the lanes are split over them with ``shard_map`` and the statistics summed.
+"number of iterations" needs one run.
+
+EM and MAP adaptation (:mod:`hmjax.adapt`) share one step, after optax's update functions:
+an *update* ``update(params, stats) -> params`` turns E-step statistics into new
+parameters (:class:`MaximumLikelihood` here; the MAP updates in :mod:`hmjax.adapt`), and
+the jitted :func:`step` runs ``e_step`` then the update and returns
+``(params, StepInfo)``; :func:`iterate` runs it for a number of iterations. With a
+``mesh`` (:func:`hmjax.devices.lanes_mesh`) the E-step splits the lanes over its devices
+with ``shard_map`` and sums the statistics; ``mesh=None`` runs on one device.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from functools import partial
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh
 from jax.sharding import PartitionSpec as P
+from jax.typing import ArrayLike
 from tqdm.auto import tqdm
 
 from hmjax.batching import Batch, check_dims, check_sequences, pack, replicate
-from hmjax.emissions import (
-    FEATURE_OFFSET,
-    Features,
-    feature_coefficients,
-    featurize,
-    num_features,
-)
+from hmjax.devices import LANES
+from hmjax.emissions import Features, feature_coefficients, featurize, split_feature_sums
 from hmjax.inference import hmm_expected_stats
 from hmjax.params import JDBNParams, check_params
+from hmjax.types import Probs, Scalar
 
 
 class GaussianStats(NamedTuple):
@@ -76,6 +82,24 @@ class FitInfo(NamedTuple):
     num_frames: int
 
 
+class StepInfo(NamedTuple):
+    r"""What one EM or MAP :func:`step` measured, under the parameters *entering* it.
+
+    Attributes:
+        marginal_loglik: $\log p$ of the batch.
+        state_counts: expected frames per state $\sum_t \gamma_t$, ``(K,)``.
+    """
+
+    marginal_loglik: Scalar
+    state_counts: Probs
+
+
+Update = Callable[[JDBNParams, SuffStats], JDBNParams]
+"""``update(params, stats) -> params``: new parameters from E-step statistics. To reuse one
+compilation of :func:`step` for new values, make it a pytree whose leaves are the values
+(as :class:`MaximumLikelihood` and :class:`hmjax.adapt.MAPUpdate` are)."""
+
+
 def _moments(weighted, center):
     r"""Split rows of $\gamma^\top \phi(x)$ into first and full symmetric second moments."""
     dim = center.shape[0]
@@ -86,7 +110,13 @@ def _moments(weighted, center):
     return GaussianStats(center, weighted[:, :dim], sumsq)
 
 
-def e_step(params: JDBNParams, batch: Batch, features: Features | None = None) -> SuffStats:
+def e_step(
+    params: JDBNParams,
+    batch: Batch,
+    features: Features | None = None,
+    *,
+    mesh: Mesh | None = None,
+) -> SuffStats:
     """Expected sufficient statistics of ``batch`` (padded frames contribute nothing).
 
     Args:
@@ -94,10 +124,14 @@ def e_step(params: JDBNParams, batch: Batch, features: Features | None = None) -
         batch: packed sequences; ``batch.head=None`` gives speech-only statistics.
         features: ``featurize(batch)``; computed here if not given (pass it when calling
             repeatedly on the same batch).
+        mesh: split the lanes over the devices of this mesh (``shard_map``) and sum the
+            statistics; the number of lanes must be a multiple of its size.
     """
     if features is None:
         features = featurize(batch)
-    weighted, trans_counts, marginal_loglik = hmm_expected_stats(
+    if mesh is not None:
+        return _sharded_e_step(params, batch, features, mesh)
+    expected = hmm_expected_stats(
         params.initial_probs,
         params.transition_matrix,
         feature_coefficients(params, features),
@@ -105,28 +139,51 @@ def e_step(params: JDBNParams, batch: Batch, features: Features | None = None) -
         batch.starts,
         batch.mask,
     )
-    split = FEATURE_OFFSET + num_features(params.speech_dim)
+    sums = split_feature_sums(expected.weighted_features, features)
     head = None
-    if features.head_center is not None:
-        head = _moments(weighted[:, split:], features.head_center)
+    if sums.head is not None:
+        head = _moments(sums.head, features.head_center)
     return SuffStats(
-        initial_counts=weighted[:, 1],
-        trans_counts=trans_counts,
-        state_counts=weighted[:, 0],
-        speech=_moments(weighted[:, FEATURE_OFFSET:split], features.speech_center),
+        initial_counts=sums.initial_counts,
+        trans_counts=expected.trans_counts,
+        state_counts=sums.state_counts,
+        speech=_moments(sums.speech, features.speech_center),
         head=head,
-        marginal_loglik=marginal_loglik,
+        marginal_loglik=expected.marginal_loglik,
     )
 
 
-def covariance_floor(variance, covariance_reg):
-    r"""Diagonal added to every covariance: $
-    ho \max(\sigma^2_d, 10^{-6} \max_e \sigma^2_e)$.
+def _sharded_e_step(params, batch, features, mesh):
+    """``e_step`` over lanes split across the devices of ``mesh``, statistics summed."""
+    lanes = P(None, LANES)
+    batch_spec = Batch(lanes, None if batch.head is None else lanes, lanes, lanes)
+    features_spec = Features(
+        P(None, None, LANES), P(), None if features.head_center is None else P()
+    )
 
-        $\sigma^2$ is the variance of the whole data per dimension and $
-    ho$ is
-        ``covariance_reg``, so the floor is in the data's own units; the second term keeps a
-        constant dimension (zero variance) from making a covariance singular.
+    def local(params, batch, features):
+        stats = e_step(params, batch, features)
+        summed = jax.lax.psum(stats, LANES)
+        # Centres are replicated, not summed.
+        speech = summed.speech._replace(center=stats.speech.center)
+        head = None if stats.head is None else summed.head._replace(center=stats.head.center)
+        return summed._replace(speech=speech, head=head)
+
+    return jax.shard_map(
+        local,
+        mesh=mesh,
+        in_specs=(P(), batch_spec, features_spec),
+        out_specs=P(),
+        check_vma=False,
+    )(params, batch, features)
+
+
+def covariance_floor(variance, covariance_reg):
+    r"""Diagonal added to every covariance: $\rho \max(\sigma^2_d, 10^{-6} \max_e \sigma^2_e)$.
+
+    $\sigma^2$ is the variance of the whole data per dimension and $\rho$ is
+    ``covariance_reg``, so the floor is in the data's own units; the second term keeps a
+    constant dimension (zero variance) from making a covariance singular.
     """
     variance = jnp.maximum(jnp.asarray(variance), 0.0)
     scale = jnp.maximum(variance, 1e-6 * jnp.max(variance))
@@ -134,20 +191,29 @@ def covariance_floor(variance, covariance_reg):
     return covariance_reg * scale
 
 
+def stats_covariance_floor(stats: GaussianStats, counts, covariance_reg):
+    r""":func:`covariance_floor` of the variance of all frames, from E-step moments.
+
+    The variance is $\sum_k S_k / n - \bar x^2$ on the diagonal (moments about
+    ``stats.center``); the ML M-step and the MAP update share this one floor.
+    """
+    total = jnp.sum(counts)
+    global_mean = stats.sum.sum(0) / total
+    global_var = jnp.diagonal(stats.sumsq.sum(0)) / total - global_mean**2
+    return covariance_floor(global_var, covariance_reg)
+
+
 def gaussian_m_step(stats: GaussianStats, counts, old_means, old_covs, covariance_reg, ok):
     r"""ML means and covariances from moments; states not ``ok`` keep their old values.
 
-    The covariance gets the diagonal :func:`covariance_floor` of the batch's variance.
+    The covariance gets the diagonal :func:`stats_covariance_floor` of the batch's variance.
     """
     safe = jnp.where(ok, counts, 1.0)[:, None]
     mean_c = stats.sum / safe
     cov = stats.sumsq / safe[..., None] - mean_c[:, :, None] * mean_c[:, None, :]
-    total = jnp.sum(counts)
-    global_mean = stats.sum.sum(0) / total
-    global_var = jnp.diagonal(stats.sumsq.sum(0)) / total - global_mean**2
-    cov = cov + jnp.diag(covariance_floor(global_var, covariance_reg))
+    cov = cov + jnp.diag(stats_covariance_floor(stats, counts, covariance_reg))[None]
     cov = 0.5 * (cov + jnp.swapaxes(cov, -1, -2))
-    means = jnp.where(ok[:, None], stats.center + mean_c, old_means)
+    means = jnp.where(ok[:, None], stats.center[None, :] + mean_c, old_means)
     covs = jnp.where(ok[:, None, None], cov, old_covs)
     return means, covs
 
@@ -189,36 +255,63 @@ def m_step(
     )
 
 
-def _sharded_e_step(params, batch, features):
-    """``e_step`` over lanes split across the host devices, statistics summed."""
-    mesh = jax.sharding.Mesh(np.array(jax.local_devices()), ("lanes",))
-    lanes = P(None, "lanes")
-    batch_spec = Batch(lanes, None if batch.head is None else lanes, lanes, lanes)
-    features_spec = Features(
-        P(None, None, "lanes"), P(), None if features.head_center is None else P()
-    )
+@partial(
+    jax.tree_util.register_dataclass,
+    data_fields=["covariance_reg", "min_state_count"],
+    meta_fields=[],
+)
+@dataclass(frozen=True)
+class MaximumLikelihood:
+    """The EM update: :func:`m_step` as ``update(params, stats) -> params``.
 
-    def local(params, batch, features):
-        stats = e_step(params, batch, features)
-        summed = jax.lax.psum(stats, "lanes")
-        # Centres are replicated, not summed.
-        speech = summed.speech._replace(center=stats.speech.center)
-        head = None if stats.head is None else summed.head._replace(center=stats.head.center)
-        return summed._replace(speech=speech, head=head)
+    A pytree of its two values, so new values reuse the compiled :func:`step`.
+    """
 
-    return jax.shard_map(
-        local,
-        mesh=mesh,
-        in_specs=(P(), batch_spec, features_spec),
-        out_specs=P(),
-        check_vma=False,
-    )(params, batch, features)
+    covariance_reg: ArrayLike = 1e-3
+    min_state_count: ArrayLike = 1e-3
+
+    def __call__(self, params: JDBNParams, stats: SuffStats) -> JDBNParams:
+        return m_step(params, stats, self.covariance_reg, self.min_state_count)
 
 
-@partial(jax.jit, static_argnames="sharded")
-def _em_step(params, batch, features, covariance_reg, min_state_count, sharded):
-    stats = (_sharded_e_step if sharded else e_step)(params, batch, features)
-    return m_step(params, stats, covariance_reg, min_state_count), stats.marginal_loglik
+@partial(jax.jit, static_argnames="mesh")
+def _step(params, batch, features, update, mesh):
+    stats = e_step(params, batch, features, mesh=mesh)
+    return update(params, stats), StepInfo(stats.marginal_loglik, stats.state_counts)
+
+
+def step(
+    params: JDBNParams,
+    batch: Batch,
+    features: Features | None,
+    update: Update,
+    *,
+    mesh: Mesh | None = None,
+) -> tuple[JDBNParams, StepInfo]:
+    """One jitted iteration: ``e_step`` under ``params``, then ``update``.
+
+    Shared by EM (:func:`em_step`) and MAP adaptation (:func:`hmjax.adapt.adapt_step`);
+    compiles once per batch shape, update type (and its static options) and mesh.
+
+    Args:
+        params: the parameters entering the step.
+        batch: packed sequences.
+        features: ``featurize(batch)``, or ``None`` to compute it here.
+        update: ``update(params, stats) -> params``, e.g. :class:`MaximumLikelihood`.
+        mesh: split the lanes over this mesh's devices (:func:`hmjax.devices.lanes_mesh`);
+            ``None``: one device.
+
+    Returns:
+        The new parameters and a :class:`StepInfo`.
+    """
+    if features is None:
+        features = featurize(batch)
+    if mesh is not None and batch.mask.shape[1] % mesh.size:
+        raise ValueError(
+            f"{batch.mask.shape[1]} lanes do not split over a mesh of {mesh.size} devices: "
+            "pack the batch with the same mesh (hmjax.pack(..., mesh=mesh))"
+        )
+    return _step(params, batch, features, update, mesh)
 
 
 def em_step(
@@ -227,54 +320,17 @@ def em_step(
     features: Features | None = None,
     covariance_reg=1e-3,
     min_state_count=1e-3,
-) -> tuple[JDBNParams, jax.Array]:
-    r"""One jitted EM iteration: the new parameters and $\log p$ under the old ones.
-
-    Compiles once per batch shape; uses every host device when the batch is sharded.
-    """
-    if features is None:
-        features = featurize(batch)
-    sharded = jax.local_device_count() > 1 and batch.mask.shape[1] % jax.local_device_count() == 0
-    return _em_step(params, batch, features, covariance_reg, min_state_count, sharded)
-
-
-def fit_batch(
-    params: JDBNParams,
-    batch: Batch,
-    num_iters: int,
     *,
-    covariance_reg: float = 1e-3,
-    min_state_count: float = 1e-3,
-    return_history: bool = False,
-    progress: bool = False,
-    features: Features | None = None,
-) -> tuple[JDBNParams, FitInfo]:
-    """Run ``num_iters`` EM iterations on a packed batch (compiles once per shape).
+    mesh: Mesh | None = None,
+) -> tuple[JDBNParams, StepInfo]:
+    r"""One jitted EM iteration: the new parameters and a :class:`StepInfo` ($\log p$ under
+    the old ones).
 
-    ``features``: ``featurize(batch)``, when the caller keeps it for several fits.
+    Compiles once per batch shape (new ``covariance_reg`` or ``min_state_count`` values
+    reuse it); with a ``mesh``, splits the lanes over its devices.
     """
-    if batch.head is None:
-        raise ValueError("training needs head motion: the batch has no head sequences")
-    check_num_iters(num_iters)
-    num_frames = int(np.asarray(batch.mask).sum())
-    if params.num_states > num_frames:
-        raise ValueError(
-            f"num_states={params.num_states} exceeds the number of frames ({num_frames}): "
-            "EM needs at least one frame per state"
-        )
-    dtype = batch.speech.dtype
-    params = replicate(JDBNParams(*(jnp.asarray(p, dtype) for p in params)))
-    reg = jnp.asarray(covariance_reg, dtype)
-    min_count = jnp.asarray(min_state_count, dtype)
-    features = featurize(batch) if features is None else features
-    return iterate(
-        lambda p: em_step(p, batch, features, reg, min_count),
-        params,
-        batch,
-        num_iters,
-        name="EM",
-        return_history=return_history,
-        progress=progress,
+    return step(
+        params, batch, features, MaximumLikelihood(covariance_reg, min_state_count), mesh=mesh
     )
 
 
@@ -288,15 +344,46 @@ class NumericalError(ValueError, FloatingPointError):
     """Training diverged to a non-finite value (degenerate data for the working dtype)."""
 
 
-def iterate(step, params, batch: Batch, num_iters: int, *, name, return_history, progress):
-    """Run ``params, loglik = step(params)`` ``num_iters`` times and collect a :class:`FitInfo`.
+def _as_dtype(tree, dtype):
+    """Floating leaves of ``tree`` as ``dtype`` arrays; other leaves (flags) as arrays."""
 
-    Shared by EM (:func:`fit_batch`) and MAP adaptation (:func:`hmjax.adapt.adapt_batch`).
+    def cast(x):
+        x = jnp.asarray(x)
+        return x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x
+
+    return jax.tree.map(cast, tree)
+
+
+def iterate(
+    params: JDBNParams,
+    batch: Batch,
+    num_iters: int,
+    update: Update,
+    *,
+    name: str,
+    mesh: Mesh | None = None,
+    features: Features | None = None,
+    return_history: bool = False,
+    progress: bool = False,
+) -> tuple[JDBNParams, FitInfo]:
+    """Run ``num_iters`` :func:`step` iterations with ``update`` and collect a :class:`FitInfo`.
+
+    The set-up shared by EM (:func:`fit_batch`) and MAP adaptation
+    (:func:`hmjax.adapt.adapt_batch`): the parameters and the update's values are cast to
+    the batch's dtype and replicated over ``mesh``, and the features computed once.
+
+    Raises:
+        NumericalError: a log-likelihood was not finite (``name`` says which training).
     """
+    check_num_iters(num_iters)
+    dtype = batch.speech.dtype
+    params = replicate(JDBNParams(*_as_dtype(tuple(params), dtype)), mesh)
+    update = replicate(_as_dtype(update, dtype), mesh)
+    features = featurize(batch) if features is None else features
     log_likelihoods, history = [], []
     for _ in tqdm(range(num_iters), desc=name, disable=not progress, leave=False):
-        params, loglik = step(params)
-        log_likelihoods.append(loglik)
+        params, info = step(params, batch, features, update, mesh=mesh)
+        log_likelihoods.append(info.marginal_loglik)
         if return_history:
             history.append(params)
     log_likelihoods = np.asarray(jax.device_get(log_likelihoods), np.float64)
@@ -311,11 +398,52 @@ def iterate(step, params, batch: Batch, num_iters: int, *, name, return_history,
     return params, FitInfo(log_likelihoods, stacked, int(np.asarray(batch.mask).sum()))
 
 
+def fit_batch(
+    params: JDBNParams,
+    batch: Batch,
+    num_iters: int,
+    *,
+    covariance_reg: float = 1e-3,
+    min_state_count: float = 1e-3,
+    return_history: bool = False,
+    progress: bool = False,
+    features: Features | None = None,
+    mesh: Mesh | None = None,
+) -> tuple[JDBNParams, FitInfo]:
+    """Run ``num_iters`` EM iterations on a packed batch (compiles once per shape).
+
+    ``features``: ``featurize(batch)``, when the caller keeps it for several fits.
+    ``mesh``: split the lanes over its devices (pack the batch with the same mesh).
+    """
+    if batch.head is None:
+        raise ValueError("training needs head motion: the batch has no head sequences")
+    check_num_iters(num_iters)
+    num_frames = int(np.asarray(batch.mask).sum())
+    if params.num_states > num_frames:
+        raise ValueError(
+            f"num_states={params.num_states} exceeds the number of frames ({num_frames}): "
+            "EM needs at least one frame per state"
+        )
+    return iterate(
+        params,
+        batch,
+        num_iters,
+        MaximumLikelihood(covariance_reg, min_state_count),
+        name="EM",
+        mesh=mesh,
+        features=features,
+        return_history=return_history,
+        progress=progress,
+    )
+
+
 def fit(
     params: JDBNParams,
     speech: Sequence,
     head: Sequence,
     num_iters: int,
+    *,
+    mesh: Mesh | None = None,
     **options,
 ) -> tuple[JDBNParams, FitInfo]:
     """Fit a jDBN by EM on lists of ``(T_i, Ds)`` speech and ``(T_i, Dh)`` head sequences.
@@ -324,6 +452,7 @@ def fit(
         params: initial parameters (e.g. from :func:`hmjax.init_lbg`).
         speech, head: per-utterance feature arrays, frame-aligned.
         num_iters: EM iterations.
+        mesh: split the lanes over its devices (:func:`hmjax.devices.lanes_mesh`).
         **options: ``covariance_reg``, ``min_state_count``, ``return_history``, ``progress``
             (see :func:`fit_batch`).
 
@@ -334,5 +463,5 @@ def fit(
     speech, head = check_sequences(speech, head)
     check_params(params, where="initial parameters")
     check_dims(params, speech, head)
-    batch, _ = pack(speech, head, validate=False)
-    return fit_batch(params, batch, num_iters, **options)
+    batch, _ = pack(speech, head, validate=False, mesh=mesh)
+    return fit_batch(params, batch, num_iters, mesh=mesh, **options)

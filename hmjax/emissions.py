@@ -24,6 +24,12 @@ from jax.scipy.linalg import cho_solve
 from hmjax.params import JDBNParams
 
 
+def _lead(v, ndim: int):
+    """``v`` with leading unit axes up to ``ndim`` axes: explicit broadcasting (the rank
+    promotion that strict-promotion tests refuse)."""
+    return v.reshape((1,) * (ndim - v.ndim) + v.shape)
+
+
 def num_features(dim: int) -> int:
     r"""Length of $\phi(x)$ for ``dim``-dimensional data."""
     return dim + dim * (dim + 1) // 2
@@ -31,7 +37,7 @@ def num_features(dim: int) -> int:
 
 def quadratic_features(x, center):
     r"""$\phi(x) = [x - c, \mathrm{triu}((x - c)(x - c)^\top)]$ on the last axis."""
-    xc = x - center
+    xc = x - _lead(center, x.ndim)
     i, j = np.triu_indices(x.shape[-1])
     return jnp.concatenate([xc, xc[..., i] * xc[..., j]], axis=-1)
 
@@ -44,10 +50,10 @@ def gaussian_coefficients(means, covs, center):
     eye = jnp.broadcast_to(jnp.eye(dim, dtype=covs.dtype), covs.shape)
     prec = cho_solve((chol, True), eye)
     prec = 0.5 * (prec + jnp.swapaxes(prec, -1, -2))
-    m = means - center
+    m = means - center[None, :]
     lin = jnp.einsum("kde,ke->kd", prec, m)
     i, j = np.triu_indices(dim)
-    quad = jnp.where(i == j, -0.5, -1.0) * prec[:, i, j]
+    quad = jnp.where(i == j, -0.5, -1.0)[None, :] * prec[:, i, j]
     log_det = 2.0 * jnp.sum(jnp.log(jnp.diagonal(chol, axis1=-2, axis2=-1)), axis=-1)
     offset = -0.5 * (jnp.sum(m * lin, -1) + log_det + dim * jnp.log(2.0 * jnp.pi))
     return jnp.concatenate([lin, quad], axis=-1).T, offset
@@ -70,11 +76,12 @@ def emission_log_probs(params: JDBNParams, speech, head=None):
     """
     c = speech_center(params)
     w, b = gaussian_coefficients(params.speech_means, params.speech_covs, c)
-    out = quadratic_features(speech, c) @ w + b
+    out = quadratic_features(speech, c) @ w
+    out = out + _lead(b, out.ndim)
     if head is not None:
         c = head_center(params)
         w, b = gaussian_coefficients(params.head_means, params.head_covs, c)
-        out = out + quadratic_features(head, c) @ w + b
+        out = out + quadratic_features(head, c) @ w + _lead(b, out.ndim)
     return out
 
 
@@ -97,7 +104,9 @@ class Features(NamedTuple):
     head_center: jax.Array | None
 
 
-FEATURE_OFFSET = 2  # columns before phi(speech): the constant and the start indicator
+COUNT_COLUMN = 0  # the constant 1: its weighted sum is the state counts
+START_COLUMN = 1  # 1 on the first frame of a sequence: its weighted sum, the initial counts
+FEATURE_OFFSET = 2  # columns before phi(speech)
 
 
 def _masked_mean(x, mask):
@@ -123,6 +132,34 @@ def featurize(batch) -> Features:
     return Features(jnp.swapaxes(matrix, 1, 2), c_s, c_h)
 
 
+class FeatureSums(NamedTuple):
+    r"""$\sum_t \gamma_t \phi_t^\top$ of :class:`Features`, split into its blocks.
+
+    Attributes:
+        state_counts: $\sum_t \gamma_t$, ``(K,)``.
+        initial_counts: $\gamma_t$ summed over the first frames of the sequences, ``(K,)``.
+        speech: $\sum_t \gamma_t \phi(s_t)^\top$, ``(K, num_features(Ds))``.
+        head: $\sum_t \gamma_t \phi(h_t)^\top$, ``(K, num_features(Dh))``, or ``None``
+            (speech-only features).
+    """
+
+    state_counts: jax.Array
+    initial_counts: jax.Array
+    speech: jax.Array
+    head: jax.Array | None
+
+
+def split_feature_sums(sums, features: Features) -> FeatureSums:
+    """Name the blocks of ``(K, F)`` posterior-weighted sums of ``features.matrix`` rows."""
+    split = FEATURE_OFFSET + num_features(features.speech_center.shape[0])
+    return FeatureSums(
+        state_counts=sums[:, COUNT_COLUMN],
+        initial_counts=sums[:, START_COLUMN],
+        speech=sums[:, FEATURE_OFFSET:split],
+        head=None if features.head_center is None else sums[:, split:],
+    )
+
+
 def feature_coefficients(params: JDBNParams, features: Features):
     r"""Weights ``(F, K)`` such that ``features.matrix @ W`` is $\log b_t(k)$."""
     w, b = gaussian_coefficients(params.speech_means, params.speech_covs, features.speech_center)
@@ -137,6 +174,6 @@ def feature_coefficients(params: JDBNParams, features: Features):
 def gaussian_log_prob(x, mean, cov):
     """Reference log-density of ``x (..., D)`` under one full-covariance Gaussian (Cholesky)."""
     chol = jnp.linalg.cholesky(cov)
-    z = jnp.linalg.solve(chol, (x - mean)[..., None])[..., 0]
+    z = jnp.linalg.solve(chol, (x - _lead(mean, x.ndim))[..., None])[..., 0]
     log_det = 2.0 * jnp.sum(jnp.log(jnp.diagonal(chol)))
     return -0.5 * (jnp.sum(z**2, -1) + log_det + x.shape[-1] * jnp.log(2.0 * jnp.pi))

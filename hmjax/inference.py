@@ -48,6 +48,50 @@ class HMMPosterior(NamedTuple):
     trans_counts: TransitionMatrix
 
 
+class HMMPosteriorFiltered(NamedTuple):
+    r"""Filtered posterior (:func:`hmm_filter`).
+
+    Attributes:
+        marginal_loglik: $\log p(x)$, summed over all sequences given.
+        filtered_probs: $p(z_t \mid x_{\le t})$, like the log-likelihoods.
+    """
+
+    marginal_loglik: Scalar
+    filtered_probs: StateProbs
+
+
+class ScaledForwardBackward(NamedTuple):
+    r"""The scaled recursions of :func:`forward_backward` (Rabiner 1989, Sec. V.A).
+
+    Attributes:
+        filtered_probs: $\hat\alpha_t = p(z_t \mid x_{\le t})$, like the emissions.
+        scaled_betas: $\hat\beta_t$, so that $\gamma_t = \hat\alpha_t \circ \hat\beta_t$
+            on real frames.
+        normalizers: $c_t$, the normaliser of each frame's scaled emissions.
+        weighted_transitions: $\sum_t \hat\alpha_t w_t^\top$, ``(K, K)``; times $A$
+            elementwise, the expected transition counts.
+    """
+
+    filtered_probs: StateProbs
+    scaled_betas: StateProbs
+    normalizers: jax.Array
+    weighted_transitions: TransitionMatrix
+
+
+class ExpectedStats(NamedTuple):
+    r"""What the E-step needs, from the fused pass :func:`hmm_expected_stats`.
+
+    Attributes:
+        weighted_features: $\sum_t \gamma_t \phi_t^\top$, ``(K, F)``.
+        trans_counts: expected transition counts $\sum_t \xi_t$, ``(K, K)``.
+        marginal_loglik: $\log p(x)$, summed over all lanes.
+    """
+
+    weighted_features: jax.Array
+    trans_counts: TransitionMatrix
+    marginal_loglik: Scalar
+
+
 def _defaults(log_likelihoods, starts, mask):
     frame_shape = log_likelihoods.shape[:-1]
     if starts is None:
@@ -83,12 +127,18 @@ def _forward(initial_probs, transition_matrix, b, starts):
     The prediction gets a floor of the smallest normal number, so a frame that is
     numerically impossible under it (possible only with exact zeros in $A$) cannot make
     every $\hat\alpha_t$ vanish; the change to any likelihood is below float resolution.
+    As $\hat\alpha_{t-1}$ sums to one, $\hat\alpha_{t-1} A + \text{tiny}$ is the
+    prediction of the chain $(\pi + \text{tiny}, A + \text{tiny})$: filter and likelihood
+    are exact for that chain. The backward passes use $A$ itself, so on the frame before a
+    numerically impossible transition the smoothed probabilities, and that transition's
+    expected count, are zero rather than NaN.
     """
     tiny = jnp.finfo(b.dtype).tiny
 
     def step(alpha_prev, inputs):
         b_t, start_t = inputs
-        pred = jnp.where(start_t[..., None], initial_probs, alpha_prev @ transition_matrix)
+        restart = jnp.broadcast_to(initial_probs, alpha_prev.shape)
+        pred = jnp.where(start_t[..., None], restart, alpha_prev @ transition_matrix)
         u = (pred + tiny) * b_t
         c = u.sum(-1)
         alpha = u / c[..., None]
@@ -99,27 +149,27 @@ def _forward(initial_probs, transition_matrix, b, starts):
     return alphas, norms
 
 
+@jax.jit
 def hmm_filter(
     initial_probs: Probs,
     transition_matrix: TransitionMatrix,
     log_likelihoods: LogLikelihoods,
     starts: Mask | None = None,
     mask: Mask | None = None,
-) -> tuple[Scalar, StateProbs]:
-    """Forward filtering: returns ``(marginal_loglik, filtered_probs)``."""
+) -> HMMPosteriorFiltered:
+    r"""Forward filtering: $\log p(x)$ and $p(z_t \mid x_{\le t})$."""
     starts, mask = _defaults(log_likelihoods, starts, mask)
     b, shift = scaled_emissions(log_likelihoods, mask)
     alphas, norms = _forward(initial_probs, transition_matrix, b, starts)
-    return jnp.sum(jnp.where(mask, jnp.log(norms) + shift, 0.0)), alphas
+    marginal_loglik = jnp.sum(jnp.where(mask, jnp.log(norms) + shift, 0.0))
+    return HMMPosteriorFiltered(marginal_loglik=marginal_loglik, filtered_probs=alphas)
 
 
-def forward_backward(initial_probs, transition_matrix, b, starts, mask):
-    r"""Scaled forward-backward on scaled emissions ``b`` (see :func:`hmm_smoother`).
-
-    Returns ``(alphas, betas, norms, xi_sum)``: $\hat\alpha$, $\hat\beta$ (so that
-    $\gamma_t = \hat\alpha_t \circ \hat\beta_t$ on real frames), the normalisers $c_t$ and
-    $\sum_t \hat\alpha_t w_t^\top$ (times $A$ elementwise: the expected transition counts).
-    """
+@jax.jit
+def forward_backward(
+    initial_probs: Probs, transition_matrix: TransitionMatrix, b: jax.Array, starts, mask
+) -> ScaledForwardBackward:
+    r"""Scaled forward-backward on scaled emissions ``b`` (see :func:`hmm_smoother`)."""
     dtype = b.dtype
     num_states = initial_probs.shape[0]
     alphas, norms = _forward(initial_probs, transition_matrix, b, starts)
@@ -140,9 +190,12 @@ def forward_backward(initial_probs, transition_matrix, b, starts, mask):
 
     init = (jnp.ones(b.shape[1:], dtype), jnp.zeros((num_states, num_states), dtype))
     (_, xi_sum), betas = lax.scan(step, init, (b_over_c, last, alphas), reverse=True)
-    return alphas, betas, norms, xi_sum
+    return ScaledForwardBackward(
+        filtered_probs=alphas, scaled_betas=betas, normalizers=norms, weighted_transitions=xi_sum
+    )
 
 
+@jax.jit
 def hmm_expected_stats(
     initial_probs: Probs,
     transition_matrix: TransitionMatrix,
@@ -150,14 +203,14 @@ def hmm_expected_stats(
     features: jax.Array,
     starts: jax.Array,
     mask: jax.Array,
-) -> tuple[jax.Array, TransitionMatrix, Scalar]:
+) -> ExpectedStats:
     r"""Forward-backward fused with emissions and statistics, for emissions linear in features.
 
-    For $\log b_t(k) = (W^	op \phi_t)_k$ (Gaussians, see :mod:`hmjax.emissions`) the E-step
-    needs only $\sum_t \gamma_t \phi_t^	op$, the expected transitions and $\log p$. This
+    For $\log b_t(k) = (W^\top \phi_t)_k$ (Gaussians, see :mod:`hmjax.emissions`) the E-step
+    needs only $\sum_t \gamma_t \phi_t^\top$, the expected transitions and $\log p$. This
     computes them in one forward and one backward scan over lanes-last arrays, recomputing
     $b_t$ from $\phi_t$ in each pass instead of storing it, so the only per-frame array
-    kept is $\hatlpha$. It is the same scaled recursion as :func:`hmm_smoother`, laid out
+    kept is $\hat\alpha$. It is the same scaled recursion as :func:`hmm_smoother`, laid out
     so that each step is a few small matrix products over contiguous lanes.
 
     Args:
@@ -167,7 +220,7 @@ def hmm_expected_stats(
         starts, mask: ``(T, B)`` as in :func:`hmm_smoother` (padding at lane ends).
 
     Returns:
-        ``(sum_t gamma_t phi_t^T (K, F), expected transition counts (K, K), log p)``.
+        :class:`ExpectedStats`.
     """
     dtype = features.dtype
     num_states, num_lanes = initial_probs.shape[0], features.shape[2]
@@ -178,10 +231,11 @@ def hmm_expected_stats(
         phi_t, start_t = inputs
         log_b = weights_t @ phi_t
         shift = log_b.max(0)
-        pred = jnp.where(start_t, initial_probs[:, None], transition_matrix.T @ alpha_prev)
-        u = (pred + tiny) * jnp.exp(log_b - shift)
+        restart = jnp.broadcast_to(initial_probs[:, None], alpha_prev.shape)
+        pred = jnp.where(start_t[None, :], restart, transition_matrix.T @ alpha_prev)
+        u = (pred + tiny) * jnp.exp(log_b - shift[None, :])
         c = u.sum(0)
-        alpha = u / c
+        alpha = u / c[None, :]
         return alpha, (alpha, jnp.log(c) + shift)
 
     init = jnp.broadcast_to(initial_probs[:, None], (num_states, num_lanes))
@@ -191,11 +245,11 @@ def hmm_expected_stats(
     def backward(carry, inputs):
         beta_next, b_over_c_next, xi_sum, stats = carry
         phi_t, alpha_t, log_norm_t, last_t = inputs
-        w = jnp.where(last_t, 0.0, b_over_c_next * beta_next)
-        beta = jnp.where(last_t, 1.0, transition_matrix @ w)
+        w = jnp.where(last_t[None, :], 0.0, b_over_c_next * beta_next)
+        beta = jnp.where(last_t[None, :], 1.0, transition_matrix @ w)
         xi_sum = xi_sum + alpha_t @ w.T
         stats = stats + (alpha_t * beta) @ phi_t.T
-        b_over_c = jnp.exp(weights_t @ phi_t - log_norm_t)  # b_t / c_t for step t - 1
+        b_over_c = jnp.exp(weights_t @ phi_t - log_norm_t[None, :])  # b_t / c_t for step t - 1
         return (beta, b_over_c, xi_sum, stats), None
 
     init = (
@@ -207,9 +261,14 @@ def hmm_expected_stats(
     (_, _, xi_sum, stats), _ = lax.scan(
         backward, init, (features, alphas, log_norms, last), reverse=True
     )
-    return stats, xi_sum * transition_matrix, jnp.sum(jnp.where(mask, log_norms, 0.0))
+    return ExpectedStats(
+        weighted_features=stats,
+        trans_counts=xi_sum * transition_matrix,
+        marginal_loglik=jnp.sum(jnp.where(mask, log_norms, 0.0)),
+    )
 
 
+@jax.jit
 def hmm_smoother(
     initial_probs: Probs,
     transition_matrix: TransitionMatrix,
@@ -221,22 +280,21 @@ def hmm_smoother(
     starts, mask = _defaults(log_likelihoods, starts, mask)
     num_states = initial_probs.shape[0]
     b, shift = scaled_emissions(log_likelihoods, mask)
-    alphas, betas, norms, xi_sum = forward_backward(
-        initial_probs, transition_matrix, b, starts, mask
-    )
-    gamma = jnp.where(mask[..., None], alphas * betas, 0.0)
-    log_norms = jnp.where(mask, jnp.log(norms) + shift, 0.0)
+    fb = forward_backward(initial_probs, transition_matrix, b, starts, mask)
+    gamma = jnp.where(mask[..., None], fb.filtered_probs * fb.scaled_betas, 0.0)
+    log_norms = jnp.where(mask, jnp.log(fb.normalizers) + shift, 0.0)
     starts_gamma = jnp.where(starts[..., None], gamma, 0.0)
     return HMMPosterior(
         marginal_loglik=log_norms.sum(),
         log_normalizers=log_norms,
-        filtered_probs=alphas,
+        filtered_probs=fb.filtered_probs,
         smoothed_probs=gamma,
         initial_counts=starts_gamma.reshape(-1, num_states).sum(0),
-        trans_counts=xi_sum * transition_matrix,
+        trans_counts=fb.weighted_transitions * transition_matrix,
     )
 
 
+@jax.jit
 def hmm_posterior_mode(
     initial_probs: Probs,
     transition_matrix: TransitionMatrix,
@@ -248,12 +306,14 @@ def hmm_posterior_mode(
     starts, mask = _defaults(log_likelihoods, starts, mask)
     log_pi = jnp.log(initial_probs)
     log_a = jnp.log(transition_matrix)
+    lane_axes = (1,) * (log_likelihoods.ndim - 2)  # one per axis between time and state
 
     def forward(delta_prev, inputs):
         ll_t, start_t, mask_t = inputs
-        scores = delta_prev[..., :, None] + log_a  # from state i (axis -2) to j
+        scores = delta_prev[..., :, None] + log_a.reshape(lane_axes + log_a.shape)  # i -> j
         psi = jnp.argmax(scores, axis=-2)
-        delta = jnp.where(start_t[..., None], log_pi, jnp.max(scores, axis=-2)) + ll_t
+        restart = jnp.broadcast_to(log_pi, delta_prev.shape)
+        delta = jnp.where(start_t[..., None], restart, jnp.max(scores, axis=-2)) + ll_t
         delta = delta - jnp.max(delta, -1, keepdims=True)  # bounded; argmax unchanged
         delta = jnp.where(mask_t[..., None], delta, delta_prev)
         return delta, (delta, psi)
@@ -266,7 +326,7 @@ def hmm_posterior_mode(
     def backward(state_next, inputs):
         delta_t, psi_n, last_t = inputs
         follow = jnp.take_along_axis(psi_n, state_next[..., None], -1)[..., 0]
-        state = jnp.where(last_t, jnp.argmax(delta_t, -1), follow).astype(jnp.int32)
+        state = jnp.where(last_t, jnp.argmax(delta_t, -1).astype(jnp.int32), follow)
         return state, state
 
     init = jnp.argmax(deltas[-1], -1).astype(jnp.int32)
@@ -274,6 +334,7 @@ def hmm_posterior_mode(
     return states
 
 
+@jax.jit
 def hmm_posterior_sample(
     key: jax.Array,
     initial_probs: Probs,

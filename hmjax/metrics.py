@@ -40,6 +40,7 @@ __all__ = [
     "pool",
     "reference",
     "ridged",
+    "ridge_cca",
     "segment_cca",
     "turn_cca",
 ]
@@ -82,6 +83,44 @@ def _cca_from_grams(
 def _gram(z: np.ndarray) -> np.ndarray:
     zc = z - z.mean(axis=0)
     return zc.T @ zc
+
+
+def _ridge_whiten(x: np.ndarray, ridge: float) -> np.ndarray:
+    """Orthonormal basis of the centred, ridge-regularised column space of ``x``."""
+    x = x - x.mean(axis=0)
+    n, d = x.shape
+    scale = np.linalg.norm(x) ** 2 / max(n * d, 1)
+    # Ridge: append sqrt(ridge * mean variance * n) * I rows, i.e. C + ridge * s * I.
+    aug = np.vstack([x, np.sqrt(ridge * scale * n) * np.eye(d)])
+    _, r = np.linalg.qr(aug)
+    # The whitened data X R^-1 has X^T X + lambda I = R^T R.
+    return np.linalg.solve(r.T, x.T).T
+
+
+def ridge_cca(x: np.ndarray, y: np.ndarray, ridge: float = 1e-6) -> float:
+    r"""First canonical correlation of paired rows of ``x`` (n, p) and ``y`` (n, q), ridged.
+
+    Unlike :func:`first_cca` (which drops numerically null directions), both blocks are
+    centred and whitened by QR with a small ridge (``ridge`` times the mean variance added to
+    each covariance diagonal); the first canonical correlation is then the largest singular
+    value of $W_x^\top W_y$ (Hotelling 1936). The simulated corpus's coupling statistic
+    (:mod:`hmjax.simulated.coupling`), on raw prosody whose columns differ in scale.
+
+    Raises:
+        ValueError: different numbers of rows or fewer than 2 rows.
+    """
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    if x.ndim == 1:
+        x = x[:, None]
+    if y.ndim == 1:
+        y = y[:, None]
+    if x.shape[0] != y.shape[0]:
+        raise ValueError(f"x and y need the same number of rows, got {x.shape} and {y.shape}")
+    if x.shape[0] < 2:
+        raise ValueError(f"need at least 2 rows, got {x.shape[0]}")
+    wx, wy = _ridge_whiten(x, ridge), _ridge_whiten(y, ridge)
+    return float(np.clip(np.linalg.svd(wx.T @ wy, compute_uv=False)[0], 0.0, 1.0))
 
 
 def first_cca(x, y, *, rtol: float = 1e-10) -> float:
@@ -217,7 +256,7 @@ def cca_against(
 
 
 def segment_cca(xs: Sequence, ys: Sequence, *, rtol: float = 1e-10) -> np.ndarray:
-    """First canonical correlation of each pair ``(xs[i], ys[i])``, whitening batched.
+    r"""First canonical correlation of each pair ``(xs[i], ys[i])``, whitening batched.
 
     The same statistic as :func:`first_cca` per pair: one Gram matrix per pair from a
     slice of the concatenated frames, centred with per-pair means

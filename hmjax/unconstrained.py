@@ -41,7 +41,7 @@ from tqdm.auto import tqdm
 
 from hmjax.batching import Batch
 from hmjax.em import covariance_floor
-from hmjax.emissions import Features, feature_coefficients, featurize
+from hmjax.emissions import START_COLUMN, Features, feature_coefficients, featurize
 from hmjax.inference import hmm_expected_stats
 from hmjax.params import JDBNParams
 from hmjax.types import Scalar, SpeechMeans
@@ -109,7 +109,7 @@ def _masked_variance(x, mask):
     weights = mask[..., None].astype(x.dtype)
     n = jnp.maximum(jnp.sum(weights), 1.0)
     mean = jnp.sum(x * weights, axis=(0, 1)) / n
-    return jnp.sum(((x - mean) ** 2) * weights, axis=(0, 1)) / n
+    return jnp.sum(((x - mean[None, None, :]) ** 2) * weights, axis=(0, 1)) / n
 
 
 @jax.jit
@@ -137,15 +137,17 @@ def _log_probs(p):
 
 def _to_raw(covs, floor):
     chol = jnp.linalg.cholesky(covs)
-    excess = jnp.diagonal(chol, axis1=-2, axis2=-1) - jnp.sqrt(floor)
+    diag = jnp.diagonal(chol, axis1=-2, axis2=-1)
+    excess = diag - jnp.broadcast_to(jnp.sqrt(floor), diag.shape)
     excess = jnp.maximum(excess, jnp.finfo(covs.dtype).tiny)  # on the floor: stays there
-    eye = jnp.eye(covs.shape[-1], dtype=bool)
+    eye = jnp.broadcast_to(jnp.eye(covs.shape[-1], dtype=bool), chol.shape)
     return jnp.where(eye, _inverse_softplus(excess)[..., None, :], jnp.tril(chol, -1))
 
 
 def _from_raw(raw, floor):
-    eye = jnp.eye(raw.shape[-1], dtype=bool)
-    diag = jnp.sqrt(floor) + jax.nn.softplus(jnp.diagonal(raw, axis1=-2, axis2=-1))
+    eye = jnp.broadcast_to(jnp.eye(raw.shape[-1], dtype=bool), raw.shape)
+    softplus = jax.nn.softplus(jnp.diagonal(raw, axis1=-2, axis2=-1))
+    diag = jnp.broadcast_to(jnp.sqrt(floor), softplus.shape) + softplus
     chol = jnp.where(eye, diag[..., None, :], jnp.tril(raw, -1))
     return chol @ jnp.swapaxes(chol, -1, -2)
 
@@ -197,14 +199,19 @@ def from_unconstrained(u: UnconstrainedParams, floor: CovarianceFloor | None = N
 @jax.custom_vjp
 def _loglik(initial_probs, transition_matrix, weights, features, starts, mask):
     r"""$\log p$ of emissions linear in features, $\log b_t = W^\top \phi_t$ (one fused scan)."""
-    return hmm_expected_stats(initial_probs, transition_matrix, weights, features, starts, mask)[2]
+    expected = hmm_expected_stats(initial_probs, transition_matrix, weights, features, starts, mask)
+    return expected.marginal_loglik
 
 
 def _loglik_fwd(initial_probs, transition_matrix, weights, features, starts, mask):
-    stats, trans_counts, loglik = hmm_expected_stats(
-        initial_probs, transition_matrix, weights, features, starts, mask
+    expected = hmm_expected_stats(initial_probs, transition_matrix, weights, features, starts, mask)
+    residuals = (
+        initial_probs,
+        transition_matrix,
+        expected.weighted_features,
+        expected.trans_counts,
     )
-    return loglik, (initial_probs, transition_matrix, stats, trans_counts)
+    return expected.marginal_loglik, residuals
 
 
 def _loglik_bwd(residuals, g):
@@ -217,7 +224,7 @@ def _loglik_bwd(residuals, g):
     """
     initial_probs, transition_matrix, stats, trans_counts = residuals
     tiny = jnp.finfo(stats.dtype).tiny
-    d_initial = g * stats[:, 1] / jnp.maximum(initial_probs, tiny)  # column 1: is_start
+    d_initial = g * stats[:, START_COLUMN] / jnp.maximum(initial_probs, tiny)
     d_transition = g * trans_counts / jnp.maximum(transition_matrix, tiny)
     return d_initial, d_transition, g * stats.T, None, None, None
 
@@ -374,7 +381,8 @@ class GradientFitInfo(NamedTuple):
 
 @partial(jax.jit, static_argnames="objective")
 def _per_frame(params: JDBNParams, batch: Batch, features, objective: Objective):
-    return objective(params, batch, features) / jnp.maximum(jnp.sum(batch.mask), 1)
+    num_frames = jnp.maximum(jnp.sum(batch.mask), 1).astype(batch.speech.dtype)
+    return objective(params, batch, features) / num_frames
 
 
 def fit_gradient(

@@ -44,3 +44,41 @@ def x64():
 def rng(request):
     """A numpy Generator seeded from the test's name (stable across runs and workers)."""
     return np.random.default_rng(zlib.crc32(request.node.name.encode()))
+
+
+@pytest.fixture
+def tiny_config():
+    """``make(app="reproduce", *overrides)``: the app's Hydra config composed from ``conf/``
+    with the seconds-scale experiment ``conf/experiment/tiny.yaml``, then ``overrides``."""
+    from hydra import compose, initialize_config_dir
+
+    from hmjax.protocol.apps import CONFIG_DIR
+
+    def make(app: str = "reproduce", *overrides: str):
+        with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+            return compose(app, overrides=["experiment=tiny", *overrides])
+
+    return make
+
+
+def _core_test_modules() -> frozenset[str]:
+    """Module names of the Makefile's ``CORE_TESTS`` (the ones ``make test`` reruns in float64)."""
+    makefile = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "Makefile")
+    with open(makefile, encoding="utf-8") as f:
+        lines = f.read().replace("\\\n", " ").splitlines()
+    line = next(line for line in lines if line.startswith("CORE_TESTS :="))
+    return frozenset(os.path.basename(p).removesuffix(".py") for p in line.split(":=")[1].split())
+
+
+CORE_TESTS = _core_test_modules()
+
+
+@pytest.fixture(autouse=True)
+def strict_promotion(request):
+    """The core tests run with strict dtype promotion and rank promotion that raises (as
+    equinox's tests do): an implicit cast or broadcast in the core fails the test."""
+    if request.module.__name__.rpartition(".")[2] not in CORE_TESTS:
+        yield
+        return
+    with jax.numpy_dtype_promotion("strict"), jax.numpy_rank_promotion("raise"):
+        yield

@@ -6,8 +6,17 @@ import pytest
 from reference import random_params, sample
 
 import hmjax
-from hmjax.adapt import GaussianPrior, MAPOptions, adapt, adapt_step, map_update, prior_weights
-from hmjax.em import GaussianStats, SuffStats, e_step, m_step
+from hmjax.adapt import (
+    GaussianPrior,
+    MAPOptions,
+    adapt,
+    adapt_step,
+    map_means,
+    map_means_covs,
+    map_update,
+    prior_weights,
+)
+from hmjax.em import GaussianStats, StepInfo, SuffStats, e_step, m_step, step
 from hmjax.emissions import featurize
 
 
@@ -133,16 +142,38 @@ def test_adapt_moves_toward_new_data_and_compiles_once(rng):
     np.testing.assert_allclose(info.params_history.speech_means[-1], adapted.speech_means)
     assert hmjax.log_likelihood(adapted, speech, head) > before
     np.testing.assert_array_equal(adapted.head_means, params.head_means)  # head kept
-    from hmjax import adapt as adapt_module
-
-    size = adapt_module._adapt_step._cache_size()
+    step = hmjax.em._step  # the one jitted step of EM and MAP
+    size = step._cache_size()
     adapt(params, speech, head, 3, opts)
-    assert adapt_module._adapt_step._cache_size() == size
+    assert step._cache_size() == size
     # C3-2 (covariances too) shares C3-1's compilation: update_covs is traced.
     both, _ = adapt(params, speech, head, 2, opts._replace(update_covs=True))
-    assert adapt_module._adapt_step._cache_size() == size
+    assert step._cache_size() == size
     assert not np.allclose(both.speech_covs, adapted.speech_covs)
     np.testing.assert_array_equal(adapted.speech_covs, params.speech_covs)  # C3-1: means only
+
+
+@pytest.mark.usefixtures("x64")
+def test_map_updates_drive_the_em_step(rng):
+    """``map_means`` / ``map_means_covs`` in the shared step = ``adapt_step`` = ``map_update``
+    of the E-step statistics; the StepInfo is the E-step's, under the entering model."""
+    params, batch, features, _ = _setup(rng)
+    prior = GaussianPrior.from_params(params)
+    stats = e_step(params, batch, features)
+    for make, update_covs in ((map_means, False), (map_means_covs, True)):
+        opts = MAPOptions(0.3, update_covs=update_covs, covariance_form="normal_wishart")
+        new, info = step(params, batch, features, make(prior, opts))
+        via_adapt, adapt_info = adapt_step(params, batch, features, prior, opts)
+        closed_form = map_update(params, stats, prior, opts).params
+        assert isinstance(info, StepInfo)
+        for name, a, b, c in zip(params._fields, new, via_adapt, closed_form, strict=True):
+            np.testing.assert_array_equal(a, b, err_msg=name)
+            np.testing.assert_allclose(a, c, rtol=1e-12, atol=1e-14, err_msg=name)
+        np.testing.assert_allclose(info.marginal_loglik, stats.marginal_loglik, rtol=1e-12)
+        np.testing.assert_allclose(info.state_counts, stats.state_counts, rtol=1e-12)
+        np.testing.assert_array_equal(adapt_info.marginal_loglik, info.marginal_loglik)
+        moved = not np.allclose(new.speech_covs, params.speech_covs)
+        assert moved == update_covs
 
 
 def test_adapt_step_needs_head(rng):

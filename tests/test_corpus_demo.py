@@ -11,20 +11,19 @@ import numpy as np
 import pytest
 import soundfile as sf
 
+from hmjax.cli.simulated import add_arguments, run
 from hmjax.corpus import load_folder
-from hmjax.corpus.coupling import first_canonical_correlation, turn_coupling
-from hmjax.corpus.demo import (
+from hmjax.simulated import (
     EMOTIONS,
     MANIFEST,
     SPEAKERS,
     DemoCorpusError,
-    add_arguments,
     generate_demo_corpus,
     generate_utterance,
     plan,
-    run,
 )
-from hmjax.corpus.headmodel import HeadStyle, simulate_head
+from hmjax.simulated.coupling import first_canonical_correlation, turn_coupling
+from hmjax.simulated.headmodel import HeadStyle, simulate_head
 from hmjax.tts import synthesize, tokenize
 
 if importlib.util.find_spec("espeakng_loader") is None:
@@ -219,12 +218,11 @@ def test_size_scales_with_minutes(tiny):
     assert 0.5 * 60 <= tiny.corpus.duration_s <= 0.5 * 60 * 2.5 + 8 * 10
 
 
-@pytest.mark.filterwarnings("ignore:JAX is loaded")
 def test_a_failing_utterance_is_reported_and_skipped(tiny, tmp_path):
-    from hmjax.corpus.demo import _Job, _styles
+    from hmjax.simulated.recipe import UtteranceJob, head_styles
 
     bad = SPEAKERS[0]._replace(voice="xx-no-such-voice")
-    job = _Job(0, "Sim01F_neu_00000", bad, _styles(0)[0], "neu", 3.0, 0, str(tmp_path))
+    job = UtteranceJob(0, "Sim01F_neu_00000", bad, head_styles(0)[0], "neu", 3.0, 0, str(tmp_path))
     row = generate_utterance(job)
     assert row["id"] == "Sim01F_neu_00000" and "xx-no-such-voice" in row["error"]
     assert not list(tmp_path.iterdir())

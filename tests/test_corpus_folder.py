@@ -136,6 +136,8 @@ def test_manifest_round_trip_and_cli(folder, tmp_path, capsys):
     assert "kept 2 utterances" in out and "excluded 5" in out
     assert "f: no joint named 'Head'" in out
     assert Corpus.from_parquet(tmp_path / "cli.parquet").ids == ("a", "b")
+    assert hmjax_main(["corpus", "info", str(folder), "--num-workers", "1"]) == 0
+    assert capsys.readouterr().out.startswith(f"{folder} (folder layout)\nkept 2 utterances")
     assert hmjax_main(["corpus", "info", str(tmp_path / "absent")]) == 2
 
 
@@ -351,7 +353,8 @@ def test_cli_reports_bad_items_and_bad_options(bad_folder, tmp_path, capsys):
         for value in ("-1", "nan"):
             assert hmjax_main(["corpus", "info", str(bad_folder), option, value]) == 2
             assert option.lstrip("-").replace("-", "_") in capsys.readouterr().err
-    blocked = tmp_path / "no_dir" / "m.parquet"
+    (tmp_path / "a_file").write_text("")
+    blocked = tmp_path / "a_file" / "m.parquet"  # its folder cannot be made
     assert hmjax_main(["corpus", "info", str(bad_folder), "--manifest", str(blocked)]) == 2
     assert "cannot write the manifest" in capsys.readouterr().err
     only_bad = tmp_path / "only_bad"

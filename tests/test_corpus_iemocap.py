@@ -15,7 +15,7 @@ from corpus_fixtures import (
     write_wdseg,
 )
 
-from hmjax.corpus import Corpus, load_iemocap, read_wdseg
+from hmjax.corpus import Corpus, detect_layout, load_corpus, load_iemocap, read_wdseg
 from hmjax.corpus.iemocap import read_emotions, read_transcriptions
 from hmjax.features import BadInputError
 
@@ -115,6 +115,27 @@ def test_sessions_filter_and_exclusion_file(iemocap_root, tmp_path):
         "Session7" in item and why == "missing session directory" for item, why in missing.excluded
     )
     assert "Ses01F_impro01_F003" in missing  # not excluded without the list
+
+
+def test_layout_is_detected_and_read_like_load_iemocap(iemocap_root, corpus, tmp_path):
+    assert detect_layout(iemocap_root) == "iemocap"
+    auto = load_corpus(iemocap_root, exclude=OVERLAPPED, progress=False)
+    assert auto.layout == "iemocap" and auto.ids == corpus.ids and auto.excluded == corpus.excluded
+    assert load_corpus(iemocap_root, "iemocap", sessions=[2], progress=False).ids == (
+        "Ses02F_impro02_F000",
+    )
+    # Read as a folder, the release holds no NAME.wav at its root: nothing, and no error.
+    assert len(load_corpus(iemocap_root, "folder", progress=False)) == 0
+    with pytest.raises(ValueError, match="unknown corpus layout 'kaldi'"):
+        load_corpus(iemocap_root, "kaldi")
+
+
+def test_cli_info_detects_the_layout(iemocap_root, capsys):
+    from hmjax.cli import main
+
+    assert main(["corpus", "info", str(iemocap_root), "--sessions", "2", "--num-workers", "1"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"{iemocap_root} (iemocap layout)\nkept 1 utterances")
 
 
 def test_keep_without_words_and_looser_limits(iemocap_root):

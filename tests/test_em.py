@@ -8,6 +8,7 @@ from reference import emission_table, hmmlearn_model, random_params, sample
 from scipy.optimize import linear_sum_assignment
 
 import hmjax
+from hmjax.em import MaximumLikelihood, StepInfo, step
 from hmjax.emissions import emission_log_probs
 
 
@@ -76,6 +77,28 @@ def test_em_step_matches_hmmlearn_update(x64, data):
     np.testing.assert_allclose(new.head_means, model.means_[:, ds:], atol=1e-6)
     np.testing.assert_allclose(new.speech_covs, model.covars_[:, :ds, :ds], atol=1e-6)
     np.testing.assert_allclose(new.head_covs, model.covars_[:, ds:, ds:], atol=1e-6)
+
+
+def test_em_step_is_the_shared_step_with_the_ml_update(x64, data):
+    """``em_step`` = ``step`` with :class:`MaximumLikelihood` = one iteration of ``fit``; its
+    :class:`StepInfo` is measured under the parameters entering the step."""
+    params, speech, head = data
+    p = hmjax.make_params(*params)
+    batch, _ = hmjax.pack(speech, head)
+    new, info = hmjax.em_step(p, batch, covariance_reg=1e-2)
+    assert isinstance(info, StepInfo)
+    same, same_info = step(p, batch, None, MaximumLikelihood(1e-2, 1e-3))
+    fitted, fit_info = hmjax.fit(p, speech, head, 1, covariance_reg=1e-2)
+    for name, a, b, c in zip(p._fields, new, same, fitted, strict=True):
+        np.testing.assert_array_equal(a, b, err_msg=name)
+        np.testing.assert_allclose(a, c, rtol=1e-12, atol=1e-14, err_msg=name)
+    np.testing.assert_array_equal(info.marginal_loglik, same_info.marginal_loglik)
+    np.testing.assert_allclose(fit_info.log_likelihoods, [info.marginal_loglik], rtol=1e-12)
+    np.testing.assert_allclose(
+        info.marginal_loglik, hmjax.log_likelihood(p, speech, head), rtol=1e-10
+    )
+    gamma = np.concatenate(hmjax.posteriors(p, speech, head))
+    np.testing.assert_allclose(info.state_counts, gamma.sum(0), rtol=1e-10)
 
 
 def test_em_never_decreases_log_likelihood(x64, rng):
@@ -147,7 +170,7 @@ def test_em_step_compiles_once_per_shape(rng):
     params = random_params(rng, num_states=3, speech_dim=2, head_dim=1)
     _, speech, head = sample(rng, params, [30, 40, 25])
     init = hmjax.init_lbg(jax.random.key(0), speech, head, 3)
-    step = hmjax.em._em_step
+    step = hmjax.em._step  # the one jitted step of EM and MAP
     before = step._cache_size()
     hmjax.fit(init, speech, head, 5)
     hmjax.fit(init, speech, head, 3, covariance_reg=1e-2)  # new values, same shapes

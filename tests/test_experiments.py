@@ -33,6 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 GROUPS = {
     "data": pconfig.DataConfig,
     "features": pconfig.FeaturesConfig,
+    "conditions": pconfig.ConditionsConfig,
     "model": pconfig.ModelConfig,
     "train": pconfig.TrainConfig,
     "adapt": pconfig.AdaptConfig,
@@ -45,23 +46,16 @@ PLUGINS = {
     "submitit_local": "hydra_plugins.hydra_submitit_launcher",
     "ray": "hydra_plugins.hydra_ray_launcher",
 }
-TINY = [
-    "data=simulated_features",
-    "data.num_utterances=60",
-    "data.median_s=1.5",
-    "model.num_states=4",
-    "model.c2_num_states=4",
-    "model.grid_states=[3,4]",
-    "train.num_iters=2",
-    "train.c2_num_iters=2",
-    "train.grid_iters=2",
-    "adapt.c31_iters=2",
-    "adapt.c32_iters=1",
-    "adapt.grid_iters=2",
-    "eval.num_folds=2",
-    "eval.knn_max_points=1000",
-    "launcher.progress=false",
-]
+TINY = "experiment=tiny"  # conf/experiment/tiny.yaml; command-line overrides still win
+#: Every key of a condition's K or iteration count: they live in the conditions group only.
+CONDITION_KEYS = {
+    "num_states",
+    "num_iters",
+    "c2_num_states",
+    "c2_num_iters",
+    "c31_iters",
+    "c32_iters",
+}
 
 
 def _options(group):
@@ -77,12 +71,40 @@ def _plugin_missing(option):
 def test_primary_configs_compose_and_instantiate(app):
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
         cfg = compose(app, overrides=["paths.output_dir=/tmp/x"])
+        hydra = compose(app, overrides=["paths.output_dir=/tmp/x"], return_hydra_config=True)
     for group, cls in GROUPS.items():
         assert isinstance(instantiate(cfg[group], _convert_="all"), cls)
     job = Job.from_hydra(cfg)
-    assert job.model.num_states == 18 and job.model.c2_num_states == 16
-    assert job.adapt.c31_iters == 4 and job.adapt.c32_iters == 2
+    assert job.conditions == pconfig.ConditionsConfig(18, 4, 16, 4, 4, 2)  # the paper's
     assert job.model.grid_states == tuple(range(8, 28, 2)) and job.train.grid_iters == 6
+    assert cfg.task == app
+    # conf/hydra/default.yaml: every app logs under its output folder, in the start folder.
+    assert hydra.hydra.run.dir.startswith("/tmp/x/hydra/")
+    assert hydra.hydra.sweep.dir.startswith("/tmp/x/hydra/multirun-")
+    assert hydra.hydra.job.chdir is False
+
+
+@pytest.mark.parametrize("experiment", [None, *_options("experiment")])
+def test_condition_settings_live_only_in_the_conditions_group(experiment):
+    overrides = [f"experiment={experiment}"] if experiment else []
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        cfg = compose("reproduce", overrides=overrides)
+    for group in GROUPS:
+        if group != "conditions":
+            assert not CONDITION_KEYS & set(cfg[group]), group
+    assert set(cfg.conditions) == CONDITION_KEYS | {"_target_"}
+
+
+def test_the_tiny_experiment_is_tiny_and_overrides_still_win(tiny_config):
+    job = Job.from_hydra(tiny_config())
+    assert job.data.source == "simulated_features" and job.data.num_utterances == 60
+    assert job.conditions == pconfig.ConditionsConfig(4, 2, 4, 2, 2, 1)
+    assert job.model.grid_states == (3, 4) and job.eval.num_folds == 2
+    assert not job.launcher.progress
+    job = Job.from_hydra(
+        tiny_config("sweep", "conditions.num_states=3", "data=folder", "data.root=/c")
+    )
+    assert job.conditions.num_states == 3 and job.data.source == "folder"
 
 
 @pytest.mark.parametrize(
@@ -110,12 +132,16 @@ def test_every_group_option_instantiates(group, option):
     "cls,kwargs,key",
     [
         (pconfig.ModelConfig, dict(select="best"), "model.select"),
-        (pconfig.ModelConfig, dict(num_states=0), "model.num_states"),
+        (pconfig.ConditionsConfig, dict(num_states=0), "conditions.num_states"),
+        (pconfig.ConditionsConfig, dict(c2_num_states=0), "conditions.c2_num_states"),
+        (pconfig.ConditionsConfig, dict(num_iters=-1), "conditions.num_iters"),
+        (pconfig.ConditionsConfig, dict(c2_num_iters=0), "conditions.c2_num_iters"),
+        (pconfig.ConditionsConfig, dict(c31_iters=-2), "conditions.c31_iters"),
+        (pconfig.ConditionsConfig, dict(c32_iters=0), "conditions.c32_iters"),
         (pconfig.ModelConfig, dict(grid_states=(8, 0)), "model.grid_states"),
         (pconfig.ModelConfig, dict(synthesis="best"), "model.synthesis"),
-        (pconfig.TrainConfig, dict(num_iters=-1), "train.num_iters"),
         (pconfig.TrainConfig, dict(grid_iters=0), "train.grid_iters"),
-        (pconfig.AdaptConfig, dict(c31_iters=-2), "adapt.c31_iters"),
+        (pconfig.AdaptConfig, dict(grid_iters=0), "adapt.grid_iters"),
         (pconfig.AdaptConfig, dict(prior_weight=2.0), "prior_weight"),
         (pconfig.EvalConfig, dict(conditions=("M1", "C4")), "unknown conditions"),
         (pconfig.EvalConfig, dict(num_folds=0), "eval.num_folds"),
@@ -179,18 +205,25 @@ def test_folds_are_speaker_and_session_disjoint_and_normalised_on_train():
     share = sum(len(fs.natural[i]) for i in val) / fs.num_frames
     assert 0.15 <= share <= 0.45
     fd = prepare_fold(fs, np.concatenate(folds[1:]), folds[0])
-    stacked = np.concatenate(fd.train_natural)
+    stacked = np.concatenate(fd.natural.train.speech)
     np.testing.assert_allclose(stacked.std(0), 1.0, rtol=1e-6)  # global std of training data
     # The synthetic normaliser is fitted on the training voices only; both voices' items.
-    assert len(fd.train_synthetic) == 2 * sum(len(f) for f in folds[1:])
-    assert len(fd.test_synthetic) == 2 * len(folds[0])
+    assert len(fd.synthetic.train) == 2 * sum(len(f) for f in folds[1:])
+    assert len(fd.synthetic.test) == 2 * len(folds[0])
+    # Each item knows its utterance and voice; its head is that utterance's original head.
+    test = fd.synthetic.test
+    assert sorted(set(test.voices)) == fs.voices and "" not in test.voices
+    for utt, head in zip(test.ids, test.head, strict=True):
+        np.testing.assert_array_equal(head, fs.head[fs.ids.index(utt)])
+    assert fd.natural.test.ids == [fs.ids[i] for i in folds[0]]
+    assert set(fd.natural.test.voices) == {""}
     # Test normalisation uses training statistics: changing test speech changes nothing else.
     fs2 = fs.subset(range(len(fs)))
     for v in fs2.synthetic:
         for i in folds[0]:
             fs2.synthetic[v][i] = fs2.synthetic[v][i] * 3.0
     fd2 = prepare_fold(fs2, np.concatenate(folds[1:]), folds[0])
-    np.testing.assert_array_equal(fd2.train_synthetic[0], fd.train_synthetic[0])
+    np.testing.assert_array_equal(fd2.synthetic.train.speech[0], fd.synthetic.train.speech[0])
 
 
 def test_select_from_grid_prefers_the_best_cell():
@@ -262,7 +295,7 @@ def tiny_run(tmp_path_factory):
     """The tiny experiment with its grid, run once: its output folder (tests copy it
     before changing anything)."""
     out = tmp_path_factory.mktemp("tiny") / "run"
-    proc = _app("reproduce", *TINY, "grid=true", f"paths.output_dir={out}", CACHE)
+    proc = _app("reproduce", TINY, "grid=true", f"paths.output_dir={out}", CACHE)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return out
 
@@ -291,7 +324,7 @@ def test_tiny_reproduce_end_to_end(tiny_run):
     assert (out / "figures" / "figure2.png").stat().st_size > 10_000
     assert (out / "figures" / "trajectories.png").stat().st_size > 10_000
     # A rerun that recomputes replaces its parts: same number of rows, no duplicates.
-    proc = _app("reproduce", *TINY, "resume=false", f"paths.output_dir={out}", CACHE)
+    proc = _app("reproduce", TINY, "resume=false", f"paths.output_dir={out}", CACHE)
     assert proc.returncode == 0, proc.stderr[-3000:]
     again = pd.read_parquet(out / "results.parquet")
     assert len(again) == len(rows)
@@ -302,13 +335,12 @@ def test_joblib_multirun_two_jobs_and_a_failed_job_keeps_the_others(tmp_path):
     if _plugin_missing("joblib"):
         pytest.skip("hydra-joblib-launcher not installed")
     out = tmp_path / "sweep"
-    tiny = [o for o in TINY if not o.startswith("model.num_states")]
     proc = _app(
         "sweep",
         "-m",
         "launcher=joblib",
-        "model.num_states=3,4",
-        *tiny,
+        "conditions.num_states=3,4",
+        TINY,
         f"paths.output_dir={out}",
         CACHE,
     )
@@ -320,7 +352,9 @@ def test_joblib_multirun_two_jobs_and_a_failed_job_keeps_the_others(tmp_path):
     assert set(rows.condition) == {"M1", "C2", "C3-1", "C3-2"}  # eval.grid_conditions
     before = {p.name: p.stat().st_mtime_ns for p in parts}
     # A job that fails (more states than frames) records its error and leaves the parts.
-    proc = _app("sweep", "-m", "model.num_states=100000", *tiny, f"paths.output_dir={out}", CACHE)
+    proc = _app(
+        "sweep", "-m", "conditions.num_states=100000", TINY, f"paths.output_dir={out}", CACHE
+    )
     assert proc.returncode != 0
     after = {
         p.name: p.stat().st_mtime_ns
@@ -335,13 +369,12 @@ def test_joblib_multirun_two_jobs_and_a_failed_job_keeps_the_others(tmp_path):
     "case,message",
     [
         (["data=folder", "data.root=/nonexistent/corpus"], "no such corpus folder"),
-        (["train.num_iters=-1"], "train.num_iters must be >= 1, got -1"),
+        (["conditions.num_iters=-1"], "conditions.num_iters must be >= 1, got -1"),
         (["eval.num_folds=20"], "eval.num_folds=20: 20 speaker-disjoint folds need >= 20"),
     ],
 )
 def test_bad_input_ends_with_one_message_and_a_nonzero_exit(tmp_path, case, message):
-    tiny = [o for o in TINY if not (case[0].startswith("data") and o.startswith("data"))]
-    proc = _app("reproduce", *tiny, *case, f"paths.output_dir={tmp_path}", timeout=120)
+    proc = _app("reproduce", TINY, *case, f"paths.output_dir={tmp_path}", timeout=120)
     assert proc.returncode == 1
     assert message in proc.stderr and "Traceback" not in proc.stderr, proc.stderr[-3000:]
     assert not (tmp_path / "results").exists()  # nothing ran
@@ -350,8 +383,7 @@ def test_bad_input_ends_with_one_message_and_a_nonzero_exit(tmp_path, case, mess
 @pytest.mark.slow
 def test_a_bad_unit_is_reported_at_the_end_and_the_batch_goes_on(tmp_path):
     out = tmp_path / "run"
-    tiny = [o for o in TINY if not o.startswith("model.grid_states")]
-    args = [*tiny, "grid=true", "model.grid_states=[100000,3]", f"paths.output_dir={out}", CACHE]
+    args = [TINY, "grid=true", "model.grid_states=[100000,3]", f"paths.output_dir={out}", CACHE]
     proc = _app("reproduce", *args)
     assert proc.returncode == 1
     bad = "grid-validation-K100000-"
@@ -404,7 +436,7 @@ def _merged(out):
 
 
 def _reproduce(out, *args):
-    proc = _app("reproduce", *TINY, "grid=true", f"paths.output_dir={out}", CACHE, *args)
+    proc = _app("reproduce", TINY, "grid=true", f"paths.output_dir={out}", CACHE, *args)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return proc.stdout
 
@@ -453,7 +485,7 @@ def test_a_rerun_skips_finished_parts_and_redoes_broken_ones(tiny_run, tmp_path)
 @pytest.mark.slow
 def test_an_interrupted_run_resumes_where_it_stopped(tiny_run, tmp_path):
     out = tmp_path / "run"
-    args = [*TINY, "grid=true", f"paths.output_dir={out}", CACHE]
+    args = [TINY, "grid=true", f"paths.output_dir={out}", CACHE]
     env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
         [sys.executable, str(ROOT / "experiments" / "reproduce.py"), *args],
@@ -488,8 +520,7 @@ def test_an_interrupted_run_resumes_where_it_stopped(tiny_run, tmp_path):
 def test_submitit_local_sweep_writes_the_parts_of_the_basic_launcher(tmp_path):
     if _plugin_missing("submitit_local"):
         pytest.skip("hydra-submitit-launcher not installed")
-    tiny = [o for o in TINY if not o.startswith("model.num_states")]
-    sweep = ["-m", "model.num_states=3,4", *tiny, CACHE, "launcher.host_devices=1"]
+    sweep = ["-m", "conditions.num_states=3,4", TINY, CACHE, "launcher.host_devices=1"]
     local, basic = tmp_path / "local", tmp_path / "basic"
     proc = _app(
         "sweep",
@@ -522,7 +553,7 @@ def test_scorer_equals_the_metric_functions(rng):
     fs = simulate_feature_set(0, num_utterances=60, median_s=1.5)
     folds = make_folds(fs, 2)
     fd = prepare_fold(fs, folds[1], folds[0])
-    speech, head = fd.test_synthetic, fd.test_synthetic_head
+    speech, head = fd.synthetic.test.speech, fd.synthetic.test.head
     synth = [0.5 * h + rng.normal(size=h.shape) for h in head]
     settings = Settings(eval=pconfig.EvalConfig(knn_max_points=500))
     values, per = Scorer(speech, head, settings, np.random.default_rng(0))(

@@ -7,7 +7,12 @@ import json
 import numpy as np
 import pytest
 
-from hmjax.features import SpeechNormaliser, fit_speaker_normaliser, fit_synthetic_normaliser
+from hmjax.features import (
+    SpeechNormaliser,
+    fit_parallel_normaliser,
+    fit_speaker_normaliser,
+    fit_synthetic_normaliser,
+)
 
 
 def _speakers(rng, n_speakers=3, n_utts=4, dim=6):
@@ -107,6 +112,26 @@ def test_synthetic_mode_matches_neutral_natural_std():
     np.testing.assert_allclose(z.std(axis=0), target, rtol=1e-10)
     with pytest.raises(ValueError, match="speaker-mode"):
         fit_synthetic_normaliser(tts, voices, syn, neu_x, neu_s)
+
+
+def test_parallel_normaliser_targets_the_neutral_or_unlabelled_sentences():
+    rng = np.random.default_rng(7)
+    feats, spk = _speakers(rng, n_utts=6)
+    emotions = [("neu", None, "ang", "neutral", "hap", "Neu")[i % 6] for i in range(len(feats))]
+    tts = [50.0 + rng.normal(size=(150, 6)) for _ in range(4)]
+    voices = ["v0", "v1", "v0", "v1"]
+    syn = fit_parallel_normaliser(tts, voices, feats, spk, emotions)
+    natural = fit_speaker_normaliser(feats, spk)
+    neutral = [i for i, e in enumerate(emotions) if e in (None, "neu", "neutral")]
+    assert len(neutral) == 9  # labels compare exactly: "Neu" is not neutral here
+    expected = fit_synthetic_normaliser(
+        tts, voices, natural, [feats[i] for i in neutral], [spk[i] for i in neutral]
+    )
+    assert syn.to_dict() == expected.to_dict()
+    # No neutral sentence at all: every natural sentence is the target.
+    angry = fit_parallel_normaliser(tts, voices, feats, spk, ["ang"] * len(feats))
+    everything = fit_synthetic_normaliser(tts, voices, natural, feats, spk)
+    assert angry.to_dict() == everything.to_dict() != syn.to_dict()
 
 
 def test_bad_fits():

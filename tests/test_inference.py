@@ -32,10 +32,10 @@ def test_smoother_matches_brute_force(x64, rng, k, t):
     np.testing.assert_allclose(post.trans_counts, trans, atol=1e-10)
     np.testing.assert_allclose(post.initial_counts, marginals[0], atol=1e-10)
     np.testing.assert_allclose(post.log_normalizers.sum(), log_z, rtol=1e-10)
-    filt_ll, filtered = hmm_filter(jnp.asarray(pi), jnp.asarray(a), jnp.asarray(ll))
-    np.testing.assert_allclose(filt_ll, log_z, rtol=1e-10)
+    filtered = hmm_filter(jnp.asarray(pi), jnp.asarray(a), jnp.asarray(ll))
+    np.testing.assert_allclose(filtered.marginal_loglik, log_z, rtol=1e-10)
     # The last filtered distribution equals the last smoothed one.
-    np.testing.assert_allclose(filtered[-1], marginals[-1], atol=1e-10)
+    np.testing.assert_allclose(filtered.filtered_probs[-1], marginals[-1], atol=1e-10)
 
 
 @pytest.mark.parametrize("k,t", [(2, 7), (3, 6), (4, 5)])
@@ -124,13 +124,55 @@ def test_float32_long_sequence_stays_finite(rng):
     np.testing.assert_allclose(np.asarray(post.smoothed_probs).sum(-1), 1.0, atol=1e-4)
 
 
-def test_zero_transitions_do_not_produce_nan(rng):
-    """An observation impossible under the predicted states (exact zeros in A) stays finite."""
-    pi = jnp.array([1.0, 0.0])
-    a = jnp.array([[1.0, 0.0], [0.0, 1.0]])
-    ll = jnp.array([[0.0, -1.0], [-200.0, 0.0], [-200.0, 0.0]])
+def _oracle(pi, a, ll):
+    """:func:`brute_force` in float64 with exact zeros allowed (log 0 = -inf)."""
+    with np.errstate(divide="ignore"):
+        return brute_force(np.asarray(pi, np.float64), np.asarray(a, np.float64), ll)
+
+
+def test_zero_transitions_match_brute_force_when_representable(x64):
+    """Exact zeros in pi and A, with unlikely but representable frames: the prediction
+    floor changes nothing visible (float64 against float64 enumeration)."""
+    pi = jnp.array([1.0, 0.0, 0.0])
+    a = jnp.array([[0.5, 0.5, 0.0], [0.0, 0.5, 0.5], [0.0, 0.0, 1.0]])
+    ll = np.array([[0.0, -3.0, -1.0], [-200.0, 0.0, -4.0], [-2.0, -250.0, 0.0], [-1.0, -2.0, 0.0]])
+    log_z, marginals, best, trans, _, _ = _oracle(pi, a, ll)
+    post = hmm_smoother(pi, a, jnp.asarray(ll))
+    np.testing.assert_allclose(post.marginal_loglik, log_z, rtol=1e-12)
+    np.testing.assert_allclose(post.smoothed_probs, marginals, atol=1e-12)
+    np.testing.assert_allclose(post.trans_counts, trans, atol=1e-12)
+    np.testing.assert_array_equal(hmm_posterior_mode(pi, a, jnp.asarray(ll)), best)
+
+
+def test_floor_on_a_numerically_impossible_frame_in_float32():
+    r"""The floor's exact effect when a frame is impossible in float32 (exact zeros in A).
+
+    State 0 cannot leave itself, but frame 1 is e^-200 less likely under it than under
+    state 1, and e^-200 is 0 in float32. The forward pass with the prediction floor
+    ``tiny`` is the chain $(\pi + \text{tiny}, A + \text{tiny})$, so the log-likelihood
+    and the filtered probabilities equal float64 enumeration of that chain (the path jumps
+    to state 1 at cost $\log \text{tiny}$). The backward pass has no floor: the frame
+    before the impossible transition loses its posterior mass (zero, not NaN), and so do
+    the initial count and that transition's count.
+    """
+    f32 = jnp.float32
+    tiny = float(jnp.finfo(f32).tiny)
+    pi = jnp.array([1.0, 0.0], f32)
+    a = jnp.array([[1.0, 0.0], [0.0, 1.0]], f32)
+    ll = jnp.array([[0.0, -100.0], [-200.0, 0.0], [-200.0, 0.0]], f32)
     post = hmm_smoother(pi, a, ll)
-    assert np.all(np.isfinite(post.smoothed_probs)) and np.isfinite(post.marginal_loglik)
+    floored = (np.asarray(pi, np.float64) + tiny, np.asarray(a, np.float64) + tiny)
+    log_z, marginals, _, _, _, _ = _oracle(*floored, np.asarray(ll, np.float64))
+    assert post.marginal_loglik.dtype == f32
+    np.testing.assert_allclose(post.marginal_loglik, np.log(tiny), rtol=1e-6)
+    np.testing.assert_allclose(post.marginal_loglik, log_z, rtol=1e-6)
+    for t in range(len(ll)):
+        filtered = _oracle(*floored, np.asarray(ll[: t + 1], np.float64))[1][-1]
+        np.testing.assert_allclose(post.filtered_probs[t], filtered, atol=1e-6)
+    np.testing.assert_allclose(post.smoothed_probs[1:], marginals[1:], atol=1e-6)
+    np.testing.assert_array_equal(post.smoothed_probs[0], [0.0, 0.0])
+    np.testing.assert_array_equal(post.initial_counts, [0.0, 0.0])
+    np.testing.assert_array_equal(post.trans_counts, [[0.0, 0.0], [0.0, 1.0]])
 
 
 def test_fused_expected_stats_equal_smoother_statistics(x64, rng):
@@ -147,10 +189,10 @@ def test_fused_expected_stats_equal_smoother_statistics(x64, rng):
     starts[5, 0] = True  # lane 0 holds two sequences
     phi[~mask] = 0.0
     post = hmm_smoother(pi, a, jnp.asarray(phi) @ weights, jnp.asarray(starts), jnp.asarray(mask))
-    stats, trans, loglik = hmm_expected_stats(
+    fused = hmm_expected_stats(
         pi, a, weights, jnp.asarray(np.swapaxes(phi, 1, 2)), jnp.asarray(starts), jnp.asarray(mask)
     )
     expected = np.einsum("tbk,tbf->kf", np.asarray(post.smoothed_probs), phi)
-    np.testing.assert_allclose(stats, expected, rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(trans, post.trans_counts, rtol=1e-10)
-    np.testing.assert_allclose(loglik, post.marginal_loglik, rtol=1e-12)
+    np.testing.assert_allclose(fused.weighted_features, expected, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(fused.trans_counts, post.trans_counts, rtol=1e-10)
+    np.testing.assert_allclose(fused.marginal_loglik, post.marginal_loglik, rtol=1e-12)

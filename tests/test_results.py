@@ -6,7 +6,8 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from hmjax import results
+import hmjax.results
+from hmjax.protocol import results
 
 
 def _rows(n=3, value=0.5, condition="M1"):
@@ -106,7 +107,7 @@ def test_missing_columns_and_job_ids(tmp_path):
         results.write_part(_rows().drop(columns="value"), tmp_path, stage="cv", job="a")
     a = results.job_id({"fold": 1, "K": 4})
     assert a == results.job_id({"K": 4, "fold": 1}) != results.job_id({"fold": 2, "K": 4})
-    assert "/" not in results.job_id("model.num_states=4/eval.fold=0")
+    assert "/" not in results.job_id("conditions.num_states=4/eval.fold=0")
 
 
 def test_check_part_accepts_only_complete_parts_of_the_same_config(tmp_path):
@@ -124,3 +125,8 @@ def test_check_part_accepts_only_complete_parts_of_the_same_config(tmp_path):
     assert not check("a").done and check("a").reason.startswith("unreadable")
     results.write_part(_rows(0), tmp_path, stage="cv", job="a", config_hash="h1")
     assert check("a") == results.PartCheck(False, "no rows")
+
+
+def test_the_old_module_path_is_the_same_module_api():
+    for name in results.__all__:
+        assert getattr(hmjax.results, name) is getattr(results, name), name

@@ -23,7 +23,9 @@ from reference import random_params
 require_tts_wheels()
 
 import hmjax  # noqa: E402
-from hmjax import modelcache  # noqa: E402
+from hmjax.agent import MODEL_KIND, SpeakError, speak, speak_metadata  # noqa: E402
+from hmjax.agent import cache as speak_cache  # noqa: E402
+from hmjax.agent import defaults as speak_defaults  # noqa: E402
 from hmjax.cli import main as hmjax_main  # noqa: E402
 from hmjax.features import (  # noqa: E402
     FeatureConfig,
@@ -33,10 +35,8 @@ from hmjax.features import (  # noqa: E402
     prosody,
     read_wav,
 )
-from hmjax.modelcache import MODEL_KIND, speak_metadata  # noqa: E402
 from hmjax.parallel.silence import fill_silence  # noqa: E402
 from hmjax.render import RenderError, read_bvh  # noqa: E402
-from hmjax.speaking import SpeakError, speak  # noqa: E402
 from hmjax.tts import synthesize as tts  # noqa: E402
 from hmjax.tts.voices import resolve_voice  # noqa: E402
 
@@ -136,6 +136,22 @@ def test_cli_speak_with_a_model(tmp_path, female_model, capsys):
 def test_text_without_words_is_refused(tmp_path, female_model, text, message):
     with pytest.raises(SpeakError, match=message):
         speak(text, tmp_path, models=[female_model])
+
+
+@pytest.mark.parametrize("first", ["hmjax", "hmjax.agent.api", "hmjax.speaking"])
+def test_hmjax_speak_is_the_function_whichever_import_came_first(first):
+    """``hmjax.speak``, ``hmjax.agent.speak`` and the old ``hmjax.speaking.speak`` are one
+    function, whichever module was imported first."""
+    code = (
+        f"import {first}\n"
+        "import hmjax, hmjax.agent, hmjax.speaking, inspect\n"
+        "from hmjax import speak\n"
+        "assert inspect.isfunction(speak), type(speak)\n"
+        "assert speak is hmjax.speak is hmjax.agent.speak is hmjax.speaking.speak\n"
+        "assert hmjax.agent.api.speak is speak\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
 
 
 def test_unknown_voices_are_refused_before_any_training(tmp_path, monkeypatch, capsys):
@@ -240,16 +256,16 @@ def test_default_model_is_trained_once_and_cached(tmp_path, monkeypatch, capsys)
 
 @pytest.fixture
 def tts_calls(monkeypatch) -> list:
-    """Every TTS call of the test (the real engine still speaks)."""
-    import hmjax.tts
+    """Every TTS call speak makes in the test (the real engine still speaks)."""
+    import hmjax.agent.api
 
-    calls, real = [], hmjax.tts.synthesize
+    calls, real = [], hmjax.agent.api.synthesize
 
     def recording(*args, **kwargs):
         calls.append(args)
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(hmjax.tts, "synthesize", recording)
+    monkeypatch.setattr(hmjax.agent.api, "synthesize", recording)
     return calls
 
 
@@ -428,6 +444,37 @@ def test_sigterm_part_way_leaves_no_output(tmp_path, female_model, first):
     assert list(out.iterdir()) == []
 
 
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # on purpose
+def test_sigterm_swallowed_by_a_gc_callback_still_leaves_no_output(tmp_path, monkeypatch, capsys):
+    """A SIGTERM whose exception Python ignores (it landed in a ``__del__`` or a gc callback,
+    as JAX's are) lets the run finish; the command still undoes it and exits 143."""
+    import hmjax.cli.speak as cli_speak
+    from hmjax.agent import SpeakResult
+
+    out = tmp_path / "out"
+
+    class RaisesInDel:
+        def __del__(self):
+            signal.raise_signal(signal.SIGTERM)  # the handler runs here; its raise is ignored
+
+    def finishing_speak(text, out_dir, **options):
+        folder = Path(out_dir) / "female"
+        folder.mkdir(parents=True)
+        files = {name: folder / name for name in ("speech.wav", "C1.npz", "C1.bvh")}
+        for path in files.values():
+            path.write_bytes(b"x")
+        RaisesInDel()  # dropped at once: __del__ runs inside this call
+        return SpeakResult(
+            files["speech.wav"], {"C1": files["C1.npz"]}, {"C1": files["C1.bvh"]}, {}, "v", {}
+        )
+
+    monkeypatch.setattr(cli_speak, "speak", finishing_speak)
+    assert hmjax_main(["speak", TEXT, "--out", str(out), "--quiet"]) == 128 + signal.SIGTERM
+    assert capsys.readouterr().err.strip().endswith("hmjax speak: terminated by SIGTERM")
+    assert list(out.iterdir()) == []
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+
 # --- the cached default model
 
 
@@ -443,13 +490,13 @@ def test_unreadable_cached_default_model_is_rebuilt(
 
     def train(voice, root, *, minutes, seed, progress):
         trained.append(voice.label)
-        for condition in modelcache.CONDITIONS:
-            path = modelcache.model_path(voice, condition, minutes, seed, Path(root))
+        for condition in speak_cache.CONDITIONS:
+            path = speak_cache.model_path(voice, condition, minutes, seed, Path(root))
             shutil.copy(female_model, path)
 
-    monkeypatch.setattr(modelcache, "train_voice_models", train)
-    cached = modelcache.model_path(
-        resolve_voice("female"), "C3-1", modelcache.DEFAULT_MINUTES, 0, cache
+    monkeypatch.setattr(speak_defaults, "train_voice_models", train)
+    cached = speak_cache.model_path(
+        resolve_voice("female"), "C3-1", speak_cache.DEFAULT_MINUTES, 0, cache
     )
     cached.parent.mkdir(parents=True)
     BAD_MODEL_FILES[damage][0](female_model, cached)

@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 from scipy import stats
 
+from hmjax.cli.study import analyze as analyze_command
 from hmjax.study import analyze as an
 
 
@@ -114,8 +115,8 @@ def test_cli_writes_the_report_and_brackets_separated_pairs(rng, tmp_path, capsy
     groups[0][:10] = 1
     path = _write(tmp_path / "ratings.jsonl", _rows(groups, ["C1", "C2", "C3-1"]))
     parser = __import__("argparse").ArgumentParser()
-    an.add_arguments(parser)
-    assert an.run(parser.parse_args([str(path), "--out", str(tmp_path / "out")])) == 0
+    analyze_command.add_arguments(parser)
+    assert analyze_command.run(parser.parse_args([str(path), "--out", str(tmp_path / "out")])) == 0
     result = an.analyze(an.read_ratings(path))
     pairs = {(a, b) for a, b, _ in an.significant_pairs(result)}
     assert ("C1", "C2") in pairs and ("C1", "C3-1") in pairs
@@ -161,7 +162,7 @@ def test_empty_file_one_condition_and_cli_status(tmp_path, capsys):
     with pytest.raises(an.StudyDataError, match="no such"):
         an.read_ratings(tmp_path / "missing.jsonl")
     parser = __import__("argparse").ArgumentParser()
-    an.add_arguments(parser)
-    assert an.run(parser.parse_args([str(empty), "--out", str(tmp_path / "o")])) == 2
+    analyze_command.add_arguments(parser)
+    assert analyze_command.run(parser.parse_args([str(empty), "--out", str(tmp_path / "o")])) == 2
     assert "empty" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()

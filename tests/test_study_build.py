@@ -12,9 +12,10 @@ import pytest
 import soundfile
 from study_fixtures import chromium, play, serving, write_folder_corpus
 
+from hmjax.cli.study import build as build_command
 from hmjax.protocol import simulate_feature_set
 from hmjax.protocol.conditions import Settings
-from hmjax.protocol.config import AdaptConfig, ModelConfig, TrainConfig
+from hmjax.protocol.config import ConditionsConfig, TrainConfig
 from hmjax.study import build
 from hmjax.study.layout import StudyError, load_study
 
@@ -23,9 +24,10 @@ CONDITIONS = ["original", "C1", "C2", "C3-1"]
 # warning cannot tell from a bare fork.
 
 TINY = Settings(
-    model=ModelConfig(num_states=3, c2_num_states=3),
-    train=TrainConfig(num_iters=2, c2_num_iters=2, init_max_frames=None),
-    adapt=AdaptConfig(c31_iters=1, c32_iters=1),
+    conditions=ConditionsConfig(
+        num_states=3, num_iters=2, c2_num_states=3, c2_num_iters=2, c31_iters=1, c32_iters=1
+    ),
+    train=TrainConfig(init_max_frames=None),
     progress=False,
 )
 
@@ -133,12 +135,12 @@ def test_build_refusals(built, tmp_path, capsys):
         build.build_study(tmp_path / "y", ["C1", "C2"], 3, corpus_root=corpus, settings=TINY,
                           progress=False)  # fmt: skip
     parser = argparse.ArgumentParser()
-    build.add_arguments(parser)
+    build_command.add_arguments(parser)
     args = parser.parse_args(
         ["--conditions", "C1,C9", "--segments", "1", "--out", str(tmp_path / "z"),
          "--corpus", str(corpus), "--quiet"]
     )  # fmt: skip
-    assert build.run(args) == 2
+    assert build_command.run(args) == 2
     assert "unknown condition(s) ['C9']" in capsys.readouterr().err
 
 

@@ -56,12 +56,19 @@ def test_sample_needs_a_key_and_methods_are_checked(model):
 
 
 def test_synthesis_improves_on_chance(model):
-    """MMSE head motion is closer to the true head than a mismatched utterance's."""
+    """Each utterance's MMSE head motion is closer to its own true head than the constant
+    mean pose is, and than the synthesis of a mismatched utterance (on shared frames)."""
     params, speech, head = model
     synth = hmjax.synthesize(params, speech)
-    err = np.mean([np.mean((s - h) ** 2) for s, h in zip(synth, head, strict=True)])
-    base = np.mean((head[0] - np.asarray(params.head_means).mean(0)) ** 2)
-    assert err < base
+    mean_pose = np.asarray(params.head_means).mean(0)
+    for i, (s, h) in enumerate(zip(synth, head, strict=True)):
+        err = np.mean((s - h) ** 2)
+        assert err < np.mean((h - mean_pose) ** 2), f"utterance {i}: no better than the mean"
+        for j, other in enumerate(synth):
+            if j != i:
+                n = min(len(other), len(h))
+                mismatched = np.mean((other[:n] - h[:n]) ** 2)
+                assert np.mean((s[:n] - h[:n]) ** 2) < mismatched, f"utterance {i} vs {j}"
 
 
 def test_lowpass_is_zero_phase_and_removes_high_frequencies():

@@ -261,3 +261,22 @@ def test_espeak_phoneme_without_cmu_equivalent_is_reported():
     assert espeak_to_cmu(["h", "@", "l", "'oU"]) == "HH AH L OW"
     with pytest.raises(AlignmentError, match="'Q!' has no CMU equivalent"):
         espeak_to_cmu(["Q!"])
+
+
+def test_voice_names_folders_and_genders():
+    from hmjax.parallel import builder
+    from hmjax.tts import DEFAULT_VOICES, resolve_voice, voice_folder, voice_gender
+
+    male, female = (resolve_voice(g) for g in ("male", "female"))
+    assert (male.backend, female.backend) == ("espeak", "espeak")
+    assert (male.name, female.name) == DEFAULT_VOICES  # the default parallel corpus voices
+    assert [voice_gender("espeak", v) for v in DEFAULT_VOICES] == ["M", "F"]
+    assert female.folder == voice_folder("espeak", "en-us+f3") == "espeak-en-us+f3"
+    assert resolve_voice("festival:slt").gender == "F"
+    assert resolve_voice("festival:kal").gender == "M"
+    assert resolve_voice("marytts:female").gender == "F"  # MaryTTS serves one female voice
+    assert voice_folder("festival", "my voice/2") == "festival-my_voice_2"
+    # The builder's names are these (kept there for old imports).
+    assert builder.voice_folder is voice_folder and builder.DEFAULT_VOICES is DEFAULT_VOICES
+    with pytest.raises(TTSError, match="unknown voice 'robot'"):
+        resolve_voice("robot")

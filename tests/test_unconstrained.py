@@ -44,6 +44,19 @@ def _one_lane(speech, head):
     )
 
 
+def _adam(learning_rate):
+    """``optax.adam`` whose own update runs under standard dtype promotion: it computes
+    ``decay ** count`` (a float to an int32 power), which the strict promotion of the core
+    tests (``conftest.strict_promotion``) refuses; hmjax's part of the step stays strict."""
+    adam = optax.adam(learning_rate)
+
+    def update(updates, state, params=None):
+        with jax.numpy_dtype_promotion("standard"):
+            return adam.update(updates, state, params)
+
+    return optax.GradientTransformation(adam.init, update)
+
+
 def test_round_trip_is_exact_in_float64(x64, rng):
     params, _, _ = _model(rng, num_states=4, speech_dim=6, head_dim=3)
     back = from_unconstrained(to_unconstrained(params))
@@ -87,10 +100,10 @@ def test_floor_bounds_the_cholesky_diagonal_and_round_trips(x64, rng):
         np.testing.assert_allclose(b, a, rtol=1e-6, atol=1e-9, err_msg=name)
     # However negative the raw diagonal, every conditional variance stays above the floor.
     u = to_unconstrained(params, floor)
-    u = u._replace(speech_scale_raw=u.speech_scale_raw - 50.0 * jnp.eye(6))
+    u = u._replace(speech_scale_raw=u.speech_scale_raw - 50.0 * jnp.eye(6)[None])
     chol = np.linalg.cholesky(from_unconstrained(u, floor).speech_covs)
     diag = np.diagonal(chol, axis1=1, axis2=2) ** 2
-    assert np.all(diag >= floor.speech * (1 - 1e-9))
+    assert np.all(diag >= np.asarray(floor.speech) * (1 - 1e-9))
     np.testing.assert_allclose(diag, np.broadcast_to(floor.speech, diag.shape), rtol=1e-6)
     # Without a floor the same raw values give (near) singular covariances.
     assert np.linalg.eigvalsh(from_unconstrained(u).speech_covs).min() < 1e-12
@@ -119,7 +132,7 @@ def _filter_objective(name):
             log_likelihoods,
             batch.starts,
             batch.mask,
-        )[0]
+        ).marginal_loglik
 
     if name == "marginal":
         return lambda p, b: loglik(p, b, b.head)
@@ -191,7 +204,7 @@ def test_gradient_ascent_increases_the_objective(rng, name):
     )
     start = from_unconstrained(start)
     batch, _ = hmjax.pack(speech, head)
-    optimizer = optax.adam(optax.warmup_cosine_decay_schedule(0.0, 0.03, 5, 40))
+    optimizer = _adam(optax.warmup_cosine_decay_schedule(0.0, 0.03, 5, 40))
     fitted, info = fit_gradient(start, batch, optimizer, 40, OBJECTIVES[name])
     hmjax.check_params(fitted)
     assert info.objectives.shape == info.wall_times.shape == info.grad_norms.shape == (40,)
@@ -220,7 +233,7 @@ def test_fit_gradient_compiles_once_per_shape(rng):
         traces.append(1)  # runs only while JAX traces
         return marginal_loglik(params, batch, features)
 
-    optimizer = optax.adam(1e-2)
+    optimizer = _adam(1e-2)
     fit_gradient(params, batch, optimizer, 3, objective)
     first = len(traces)
     fitted, info = fit_gradient(params, batch, optimizer, 5, objective)

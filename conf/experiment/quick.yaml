@@ -4,17 +4,18 @@
 data:
   minutes: 4.0
   root: ${paths.data_dir}/demo-corpus-quick
-model:
+conditions:
   num_states: 6
-  c2_num_states: 6
-  grid_states: [4, 6]
-train:
   num_iters: 2
+  c2_num_states: 6
   c2_num_iters: 2
-  grid_iters: 2
-adapt:
   c31_iters: 2
   c32_iters: 1
+model:
+  grid_states: [4, 6]
+train:
+  grid_iters: 2
+adapt:
   grid_iters: 2
 eval:
   num_folds: 2

@@ -16,12 +16,12 @@ from typing import Any
 
 import numpy as np
 
-from hmjax.corpus.records import Corpus, Exclusion, Utterance, Word, exclusion_from_error
+from hmjax.corpus.records import Corpus, Utterance, UtteranceInfo
+from hmjax.errors import BadInputError, Exclusion, exclusion_from_error
 from hmjax.features.audio import read_wav
-from hmjax.features.errors import BadInputError
 from hmjax.features.headmotion import HEAD_FPS, load_head
-from hmjax.features.parallel import parallel_map
 from hmjax.features.prosody import check_audio, frame_count
+from hmjax.features.workers import parallel_map
 
 __all__ = [
     "DEFAULT_MAX_LENGTH_MISMATCH_S",
@@ -35,22 +35,23 @@ DEFAULT_MAX_LENGTH_MISMATCH_S = 0.1
 
 
 @dataclass(frozen=True)
-class Candidate:
-    """An utterance before its files are checked (the fields of :class:`Utterance`, and the
-    word alignment file ``words_path`` that errors about ``words`` name)."""
+class Candidate(UtteranceInfo):
+    """An utterance before its files are checked: the :class:`UtteranceInfo` fields, the
+    head-motion reader's options, and the word alignment file ``words_path`` that errors
+    about ``words`` name."""
 
-    id: str
-    speaker: str
-    session: str
-    gender: str | None
-    emotion: str | None
-    wav_path: Path
-    transcript: str
-    words: tuple[Word, ...]
-    head_path: Path
-    head_format: str
     head_options: Mapping[str, Any] = field(default_factory=dict)
     words_path: Path | None = None
+
+    def checked(self, num_frames: int, head: np.ndarray | None = None) -> Utterance:
+        """The :class:`Utterance` once its files passed: ``num_frames`` and, to keep it in
+        memory, the (num_frames, 3) ``head``."""
+        return Utterance(
+            **self.info(),
+            num_frames=num_frames,
+            head_options=dict(self.head_options),
+            _head=head,
+        )
 
 
 def check_seconds(**tolerances: float) -> None:
@@ -130,21 +131,5 @@ def build_corpus(
             report.append(result)
             continue
         head, num_frames = result
-        kept.append(
-            Utterance(
-                id=candidate.id,
-                speaker=candidate.speaker,
-                session=candidate.session,
-                gender=candidate.gender,
-                emotion=candidate.emotion,
-                wav_path=candidate.wav_path,
-                transcript=candidate.transcript,
-                words=candidate.words,
-                head_path=candidate.head_path,
-                head_format=candidate.head_format,
-                num_frames=num_frames,
-                head_options=dict(candidate.head_options),
-                _head=head if keep_head else None,
-            )
-        )
+        kept.append(candidate.checked(num_frames, head if keep_head else None))
     return Corpus(kept, report, root=root, layout=layout)

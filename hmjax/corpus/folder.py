@@ -4,8 +4,9 @@ Optional per utterance: ``NAME.txt`` (transcript) and ``NAME.TextGrid`` (word in
 the ``words`` tier, read with praatio). Optional ``speakers.csv`` with columns ``name,
 speaker[, session, gender, emotion]`` maps names to speakers; an unlisted name is its own
 speaker (so speaker-mean normalisation never mixes unknown voices). This is the format of
-the simulated demo corpus and of ``../shared/data/real-clips``. ``NAME.bvh`` is read by
-:func:`hmjax.render.bvh.read_bvh` (joint ``bvh_joint``), the module that also writes BVH.
+the simulated demo corpus and of ``../shared/data/real-clips``. The file formats are those
+of :mod:`hmjax.formats` (``NAME.bvh``: :func:`hmjax.formats.bvh.read_bvh`, joint
+``bvh_joint``).
 """
 
 from __future__ import annotations
@@ -14,17 +15,17 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import pandas as pd
-
 from hmjax.corpus.build import (
     DEFAULT_MAX_LENGTH_MISMATCH_S,
     Candidate,
     build_corpus,
     check_seconds,
 )
-from hmjax.corpus.records import Corpus, Exclusion, Word, exclusion_from_error
-from hmjax.features.errors import BadInputError
+from hmjax.corpus.records import Corpus, Word
+from hmjax.errors import BadInputError, Exclusion, exclusion_from_error
 from hmjax.features.headmotion import DEFAULT_MAX_GAP_S
+from hmjax.formats.speakers_csv import read_speakers
+from hmjax.formats.textgrid import read_word_tier
 
 __all__ = ["load_folder", "read_speakers", "read_textgrid_words"]
 
@@ -34,52 +35,12 @@ _MOTION_SUFFIXES = {".headpose.csv": "csv", ".bvh": "bvh"}
 def read_textgrid_words(path: str | Path, tier: str | None = "words") -> tuple[Word, ...]:
     """Non-empty intervals of a TextGrid word tier (``tier``, else the only interval tier).
 
+    The format is :mod:`hmjax.formats.textgrid`.
+
     Raises:
         BadInputError: unreadable TextGrid, no such tier, or no word in it.
     """
-    from praatio import textgrid  # imported here: only folder corpora with TextGrids need it
-
-    path = Path(path)
-    try:
-        grid = textgrid.openTextgrid(str(path), includeEmptyIntervals=False)
-    except Exception as err:
-        raise BadInputError(path, f"unreadable TextGrid ({err})") from err
-    names = list(grid.tierNames)
-    interval_tiers = [n for n in names if type(grid.getTier(n)).__name__ == "IntervalTier"]
-    if tier in names:
-        chosen = tier
-    elif len(interval_tiers) == 1:
-        chosen = interval_tiers[0]
-    else:
-        raise BadInputError(path, f"no word tier {tier!r} (tiers: {names})")
-    words = tuple(
-        Word(e.label.strip(), float(e.start), float(e.end))
-        for e in grid.getTier(chosen).entries
-        if e.label.strip()
-    )
-    if not words:
-        raise BadInputError(path, f"no words in tier {chosen!r}")
-    return words
-
-
-def read_speakers(path: str | Path) -> dict[str, dict[str, Any]]:
-    """``name -> {speaker, session, gender, emotion}`` from a ``speakers.csv``."""
-    path = Path(path)
-    try:
-        table = pd.read_csv(path, dtype=str, keep_default_na=False)
-    except Exception as err:
-        raise BadInputError(path, f"unreadable speakers.csv ({err})") from err
-    if "name" not in table.columns or "speaker" not in table.columns:
-        raise BadInputError(path, f"needs columns name,speaker; found {list(table.columns)}")
-    out = {}
-    for row in table.to_dict("records"):
-        out[row["name"]] = {
-            "speaker": row["speaker"],
-            "session": row.get("session", "") or "",
-            "gender": row.get("gender") or None,
-            "emotion": row.get("emotion") or None,
-        }
-    return out
+    return tuple(Word(*w) for w in read_word_tier(path, tier))
 
 
 def load_folder(

@@ -28,8 +28,8 @@ from hmjax.corpus.build import (
     build_corpus,
     check_seconds,
 )
-from hmjax.corpus.records import Corpus, Exclusion, Word, exclusion_from_error
-from hmjax.features.errors import BadInputError
+from hmjax.corpus.records import Corpus, Word
+from hmjax.errors import BadInputError, Exclusion, exclusion_from_error
 from hmjax.features.headmotion import DEFAULT_MAX_GAP_S
 
 __all__ = [

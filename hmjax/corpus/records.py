@@ -15,10 +15,19 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from hmjax.features.errors import BadInputError, Exclusion, exclusion_from_error, reason_category
+from hmjax.errors import BadInputError, Exclusion, exclusion_from_error, reason_category
 from hmjax.features.headmotion import HEAD_FPS, load_head
+from hmjax.files import atomic_path
 
-__all__ = ["Corpus", "Exclusion", "Utterance", "Word", "exclusion_from_error", "reason_category"]
+__all__ = [
+    "Corpus",
+    "Exclusion",
+    "Utterance",
+    "UtteranceInfo",
+    "Word",
+    "exclusion_from_error",
+    "reason_category",
+]
 
 _MANIFEST_FORMAT = "hmjax.corpus_manifest/1"
 
@@ -32,8 +41,8 @@ class Word(NamedTuple):
 
 
 @dataclass(frozen=True, eq=False)
-class Utterance:
-    """One utterance: speech file, words and head motion of the speaker.
+class UtteranceInfo:
+    """What a reader knows of an utterance before its files are read: who, what, where.
 
     Attributes:
         id: unique id (IEMOCAP: ``Ses01F_impro01_F000``; folder: the file stem).
@@ -45,9 +54,7 @@ class Utterance:
         transcript: text, ``""`` when none.
         words: word intervals, seconds from the start of the audio.
         head_path: head-motion file; ``head_format`` (``iemocap``/``csv``/``bvh``) and
-            ``head_options`` (JSON-able reader options) say how to read it.
-        num_frames: T, the common length of audio and motion on the 120 fps grid (both are
-            trimmed to the shorter; frame t is t / 120 s).
+            ``head_options`` (JSON-able reader options, in the subclasses) say how to read it.
     """
 
     id: str
@@ -60,6 +67,24 @@ class Utterance:
     words: tuple[Word, ...]
     head_path: Path
     head_format: str
+
+    def info(self) -> dict[str, Any]:
+        """The :class:`UtteranceInfo` fields by name."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(UtteranceInfo)}
+
+
+@dataclass(frozen=True, eq=False)
+class Utterance(UtteranceInfo):
+    """One utterance: speech file, words and head motion of the speaker.
+
+    Attributes:
+        (those of :class:`UtteranceInfo`, then)
+        num_frames: T, the common length of audio and motion on the 120 fps grid (both are
+            trimmed to the shorter; frame t is t / 120 s).
+        head_options: JSON-able options of the head-motion reader.
+        fps: the frame rate (120).
+    """
+
     num_frames: int
     head_options: Mapping[str, Any] = field(default_factory=dict)
     fps: float = HEAD_FPS
@@ -225,9 +250,8 @@ class Corpus:
             ).encode()
         }
         table = table.replace_schema_metadata({**(table.schema.metadata or {}), **meta})
-        tmp = path.with_name(path.name + ".tmp")
-        pq.write_table(table, tmp)
-        tmp.replace(path)
+        with atomic_path(path) as tmp:
+            pq.write_table(table, tmp)
         return path
 
     @classmethod

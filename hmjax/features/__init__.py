@@ -23,10 +23,13 @@ Normalisation, fitted on training folds only and stored as JSON with the model::
     norm = fit_speaker_normaliser(train_speech, train_speakers)     # Sec. 3.2
     z = norm.apply(speech, speaker); norm.to_dict() / SpeechNormaliser.from_dict(d)
     syn = fit_synthetic_normaliser(tts_speech, voices, norm, neutral_speech, neutral_spk)
+    syn = fit_parallel_normaliser(tts_speech, voices, speech, speakers, emotions)  # corpus-wide
+
+Worker processes (:func:`hmjax.features.workers.parallel_map`) run the corpus-wide steps.
 """
 
+from hmjax.errors import BadInputError, Exclusion
 from hmjax.features.audio import audio_info, read_wav
-from hmjax.features.errors import BadInputError, Exclusion
 from hmjax.features.extract import (
     CorpusFeatures,
     FeatureConfig,
@@ -45,6 +48,7 @@ from hmjax.features.headmotion import (
 )
 from hmjax.features.normalise import (
     SpeechNormaliser,
+    fit_parallel_normaliser,
     fit_speaker_normaliser,
     fit_synthetic_normaliser,
 )
@@ -64,6 +68,7 @@ __all__ = [
     "audio_info",
     "extract_corpus",
     "fill_gaps",
+    "fit_parallel_normaliser",
     "fit_speaker_normaliser",
     "fit_synthetic_normaliser",
     "frame_count",

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import soundfile
 
-from hmjax.features.errors import BadInputError
+from hmjax.errors import BadInputError
 
 __all__ = ["audio_info", "read_wav"]
 

@@ -17,7 +17,6 @@ import dataclasses
 import hashlib
 import json
 import os
-import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,12 +24,13 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from hmjax.errors import BadInputError, Exclusion, exclusion_from_error
 from hmjax.features.audio import read_wav
-from hmjax.features.errors import BadInputError, Exclusion, exclusion_from_error
 from hmjax.features.headmotion import load_head
-from hmjax.features.parallel import parallel_map
 from hmjax.features.prosody import MAX_FPS, ProsodyConfig, frame_count, prosody
+from hmjax.features.workers import parallel_map
 from hmjax.files import atomic_file
+from hmjax.formats.names import safe_name
 
 __all__ = [
     "CorpusFeatures",
@@ -224,8 +224,7 @@ def _job(utt, config: FeatureConfig, cache_dir: Path | None) -> _Job:
     if cache_dir is not None:
         # The name says which utterance; the key inside says which options and sources.
         tag = hashlib.sha1(str(Path(utt.wav_path).resolve()).encode()).hexdigest()[:10]
-        safe = re.sub(r"[^A-Za-z0-9_.-]", "_", utt.id)
-        cache_path = str(cache_dir / f"{safe}-{tag}.npz")
+        cache_path = str(cache_dir / f"{safe_name(utt.id)}-{tag}.npz")
     return _Job(
         id=utt.id,
         wav_path=str(utt.wav_path),

@@ -32,10 +32,15 @@ import numpy as np
 from hmjax.features.prosody import SPEECH_FEATURES
 
 __all__ = [
+    "NEUTRAL_EMOTIONS",
     "SpeechNormaliser",
+    "fit_parallel_normaliser",
     "fit_speaker_normaliser",
     "fit_synthetic_normaliser",
 ]
+
+#: Emotion labels of neutral sentences in :func:`fit_parallel_normaliser` (no label too).
+NEUTRAL_EMOTIONS = ("neu", "neutral")
 
 _FORMAT = "hmjax.speech_normaliser/1"
 
@@ -257,6 +262,40 @@ def fit_synthetic_normaliser(
         scales[voice] = _std(stacked, f"voice {voice!r}") * natural.global_std / neutral_std
     return SpeechNormaliser(
         "synthetic", offsets, scales, natural.global_std.copy(), natural.feature_names, neutral_std
+    )
+
+
+def fit_parallel_normaliser(
+    synthetic_features: Sequence[np.ndarray],
+    voices: Sequence[str],
+    natural_features: Sequence[np.ndarray],
+    natural_speakers: Sequence[str],
+    natural_emotions: Sequence[str | None],
+) -> SpeechNormaliser:
+    """Sec. 4.1 for a whole parallel corpus: the synthetic normaliser against all of the
+    natural corpus (the one :func:`hmjax.parallel.builder.build_parallel_corpus` stores).
+
+    The natural normaliser is :func:`fit_speaker_normaliser` of every natural utterance;
+    the neutral sentences are those labelled ``neu`` / ``neutral`` or not labelled at all
+    (every sentence when none is), then :func:`fit_synthetic_normaliser`.
+
+    Args:
+        synthetic_features: TTS utterances, each (T_i, D).
+        voices: voice of each synthetic utterance.
+        natural_features: natural utterances, each (T_i, D).
+        natural_speakers: their speakers.
+        natural_emotions: their emotion labels (None: unlabelled).
+    """
+    natural = fit_speaker_normaliser(natural_features, natural_speakers)
+    neutral = [
+        k for k, emotion in enumerate(natural_emotions) if (emotion or "neu") in NEUTRAL_EMOTIONS
+    ] or list(range(len(natural_features)))
+    return fit_synthetic_normaliser(
+        synthetic_features,
+        voices,
+        natural,
+        [natural_features[k] for k in neutral],
+        [natural_speakers[k] for k in neutral],
     )
 
 

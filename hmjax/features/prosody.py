@@ -34,7 +34,7 @@ from typing import Any, Literal
 import numpy as np
 import parselmouth
 
-from hmjax.features.errors import BadInputError
+from hmjax.errors import BadInputError
 
 __all__ = [
     "MIN_SAMPLE_RATE",

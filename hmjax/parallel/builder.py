@@ -24,32 +24,68 @@ utterance whose inputs and options did not change.
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import os
 import re
-import sys
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
+import soundfile as sf
 
-__all__ = ["ParallelCorpus", "VoiceResult", "add_arguments", "build_parallel_corpus", "run"]
+from hmjax.corpus.folder import load_folder
+from hmjax.features.audio import read_wav
+from hmjax.features.extract import extract_corpus
+from hmjax.features.headmotion import load_head
+from hmjax.features.normalise import fit_parallel_normaliser
+from hmjax.features.workers import parallel_map
+from hmjax.files import atomic_file
+from hmjax.formats.headpose_csv import write_headpose_csv
+from hmjax.formats.names import safe_name
+from hmjax.formats.speakers_csv import write_speakers
+from hmjax.formats.textgrid import write_word_tier
+from hmjax.parallel.forced import force_align
+from hmjax.parallel.psola import align, resample
+from hmjax.parallel.silence import fill_silence
+from hmjax.tts import TTSError, synthesize_many
+from hmjax.tts.voices import DEFAULT_VOICES, voice_folder, voice_gender
 
-DEFAULT_VOICES = ("en-us", "en-us+f3")  # one male, one female (espeak-ng)
+__all__ = [
+    "DEFAULT_VOICES",
+    "ParallelCorpus",
+    "VoiceResult",
+    "build_parallel_corpus",
+    "default_output",
+    "speakable",
+    "voice_folder",
+    "voice_gender",
+]
+
 BUILD_VERSION = 1  # bump when the output of an unchanged input would change
+#: Columns of a voice folder's ``speakers.csv`` (speaker = voice; the natural speaker kept).
+SPEAKER_COLUMNS = ("name", "speaker", "session", "gender", "emotion", "source_speaker")
+
+
+class _Source(NamedTuple):
+    """One natural utterance to re-speak, as a worker process needs it (picklable)."""
+
+    id: str
+    wav: str
+    transcript: str  # speakable: non-speech tags removed
+    words: list[tuple[str, float, float]]  # natural word timing; [] for pocketsphinx
+    head_path: str
+    head_format: str
+    head_options: dict
+    num_frames: int
 
 
 class _Job(NamedTuple):
-    ids: list[str]
-    wavs: list[str]
-    transcripts: list[str]
-    words: list[list[tuple[str, float, float]]]
-    heads: list[tuple[str, str, dict, int]]  # head_path, head_format, options, num_frames
+    """Utterances one worker builds for one voice."""
+
+    sources: list[_Source]
     out_dir: str
     backend: str
     voice: str
@@ -143,11 +179,6 @@ def speakable(transcript: str) -> str:
     return " ".join(re.sub(r"\[[^\]]*\]|<[^>]*>|\{[^}]*\}", " ", transcript).split())
 
 
-def voice_folder(backend: str, voice: str) -> str:
-    """Folder name of a voice, e.g. ``espeak-en-us+f3``."""
-    return re.sub(r"[^A-Za-z0-9_.+-]", "_", f"{backend}-{voice}")
-
-
 def default_output(root: str | Path) -> Path:
     """``ROOT-parallel`` next to the corpus folder."""
     root = Path(root).resolve()
@@ -186,8 +217,6 @@ def build_parallel_corpus(
     Returns:
         `ParallelCorpus`; ``report()`` gives the printed alignment report.
     """
-    from hmjax.features.parallel import parallel_map
-
     if out_root is None:
         if getattr(corpus, "root", None) is None:
             raise ValueError("the corpus has no root folder: pass out_root")
@@ -232,7 +261,7 @@ def build_parallel_corpus(
     built = ParallelCorpus(out_root, results)
     if features:
         _features(built, corpus, out_root, num_workers, progress)
-    _atomic_write(
+    _write_text(
         out_root / "report.json",
         json.dumps(
             {
@@ -247,12 +276,21 @@ def build_parallel_corpus(
 
 
 def _make_job(utts, folder, backend, voice, options, fill, force) -> _Job:
+    sources = [
+        _Source(
+            id=u.id,
+            wav=str(u.wav_path),
+            transcript=speakable(u.transcript),
+            words=[(w[0], float(w[1]), float(w[2])) for w in u.words],
+            head_path=str(u.head_path),
+            head_format=u.head_format,
+            head_options=dict(u.head_options),
+            num_frames=u.num_frames,
+        )
+        for u in utts
+    ]
     return _Job(
-        ids=[u.id for u in utts],
-        wavs=[str(u.wav_path) for u in utts],
-        transcripts=[speakable(u.transcript) for u in utts],
-        words=[[(w[0], float(w[1]), float(w[2])) for w in u.words] for u in utts],
-        heads=[(str(u.head_path), u.head_format, dict(u.head_options), u.num_frames) for u in utts],
+        sources=sources,
         out_dir=str(folder),
         backend=backend,
         voice=voice,
@@ -262,10 +300,9 @@ def _make_job(utts, folder, backend, voice, options, fill, force) -> _Job:
     )
 
 
-def _key(job: _Job, k: int) -> str:
-    st = os.stat(job.wavs[k])
-    head = job.heads[k]
-    hst = os.stat(head[0])
+def _key(job: _Job, source: _Source) -> str:
+    st = os.stat(source.wav)
+    hst = os.stat(source.head_path)
     payload = {
         "version": BUILD_VERSION,
         "backend": job.backend,
@@ -273,9 +310,15 @@ def _key(job: _Job, k: int) -> str:
         "options": {k2: str(v) for k2, v in sorted(job.options.items()) if k2 != "base_url"},
         "fill": job.fill,
         "wav": [st.st_size, st.st_mtime_ns],
-        "head": [hst.st_size, hst.st_mtime_ns, head[1], head[2], head[3]],
-        "transcript": job.transcripts[k],
-        "words": job.words[k],
+        "head": [
+            hst.st_size,
+            hst.st_mtime_ns,
+            source.head_format,
+            source.head_options,
+            source.num_frames,
+        ],
+        "transcript": source.transcript,
+        "words": source.words,
     }
     return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()
 
@@ -294,70 +337,56 @@ def _cached(folder: Path, name: str, key: str) -> dict | None:
 
 def _run_job(job: _Job) -> list[tuple[str, str, Any]]:
     """Worker: build each utterance of the job; (id, "built"/"cached"/"failed", info)."""
-    from hmjax.tts import TTSError, synthesize_many
-
     folder = Path(job.out_dir)
     outcomes: list[tuple[str, str, Any]] = []
-    todo = []
-    keys = {}
-    for k, utt_id in enumerate(job.ids):
+    todo: list[tuple[_Source, str]] = []  # (utterance, cache key) to synthesise
+    for source in job.sources:
         try:
-            keys[k] = _key(job, k)
+            key = _key(job, source)
         except OSError as error:
-            outcomes.append((utt_id, "failed", f"unreadable input ({error})"))
+            outcomes.append((source.id, "failed", f"unreadable input ({error})"))
             continue
-        name = _safe(utt_id)
-        report = None if job.force else _cached(folder, name, keys[k])
+        report = None if job.force else _cached(folder, safe_name(source.id), key)
         if report is not None:
-            outcomes.append((utt_id, "cached", report))
-        elif not job.transcripts[k].strip():
-            outcomes.append((utt_id, "failed", f"no transcript to synthesise [{job.wavs[k]}]"))
+            outcomes.append((source.id, "cached", report))
+        elif not source.transcript.strip():
+            outcomes.append((source.id, "failed", f"no transcript to synthesise [{source.wav}]"))
         else:
-            todo.append(k)
-    texts = [job.transcripts[k] for k in todo]
+            todo.append((source, key))
+    texts = [source.transcript for source, _ in todo]
     try:
         spoken = synthesize_many(texts, job.voice, job.backend, **job.options) if texts else []
     except TTSError as error:  # the engine itself is unusable: every sentence fails
         spoken = [error] * len(texts)
-    for k, tts in zip(todo, spoken, strict=True):
-        utt_id = job.ids[k]
+    for (source, key), tts in zip(todo, spoken, strict=True):
         try:
             if isinstance(tts, Exception):
                 raise tts
-            report = _build_one(job, k, tts, keys[k])
-            outcomes.append((utt_id, "built", report))
+            outcomes.append((source.id, "built", _build_one(job, source, tts, key)))
         except Exception as error:  # one bad utterance must not stop the corpus
-            outcomes.append((utt_id, "failed", f"{type(error).__name__}: {error}"))
+            outcomes.append((source.id, "failed", f"{type(error).__name__}: {error}"))
     return outcomes
 
 
-def _build_one(job: _Job, k: int, tts, key: str) -> dict:
-    import soundfile as sf
-
-    from hmjax.features.audio import read_wav
-    from hmjax.features.headmotion import load_head
-    from hmjax.parallel.forced import force_align
-    from hmjax.parallel.psola import align, resample
-    from hmjax.parallel.silence import fill_silence
-
-    natural, sr = read_wav(job.wavs[k])
+def _build_one(job: _Job, source: _Source, tts, key: str) -> dict:
+    natural, sr = read_wav(source.wav)
     natural = natural.astype(np.float32)
-    target = job.words[k] or force_align(natural, sr, job.transcripts[k])
+    target = source.words or force_align(natural, sr, source.transcript)
     waveform, tts_rate, words = tts
     # A common rate first: HTS voices are 32/48 kHz, the recordings usually 16 kHz.
     waveform = resample(waveform, tts_rate, sr)
     aligned, report = align(waveform, sr, words, target, natural.size / sr)
     if job.fill:
         aligned = fill_silence(aligned, sr, natural)
-    head_path, head_format, head_options, num_frames = job.heads[k]
-    angles = load_head(head_path, head_format, **head_options).angles[:num_frames]
+    head = load_head(source.head_path, source.head_format, **source.head_options)
+    angles = head.angles[: source.num_frames]
 
-    folder, name = Path(job.out_dir), _safe(job.ids[k])
-    with _atomic(folder / f"{name}.wav", "wb") as f:
+    folder, name = Path(job.out_dir), safe_name(source.id)
+    with atomic_file(folder / f"{name}.wav", "wb") as f:
         sf.write(f, np.clip(aligned, -1, 1), sr, subtype="PCM_16", format="WAV")
-    _write_head_csv(folder / f"{name}.headpose.csv", angles)
-    _write_textgrid(folder / f"{name}.TextGrid", target, natural.size / sr)
-    _atomic_write(folder / f"{name}.txt", job.transcripts[k] + "\n")
+    write_headpose_csv(folder / f"{name}.headpose.csv", angles)
+    write_word_tier(folder / f"{name}.TextGrid", target, natural.size / sr)
+    _write_text(folder / f"{name}.txt", source.transcript + "\n")
     info = {
         "boundary_errors_ms": [round(float(e), 3) for e in report.boundary_errors_ms],
         **{
@@ -365,102 +394,41 @@ def _build_one(job: _Job, k: int, tts, key: str) -> dict:
             for k2, v in report._asdict().items()
             if k2 != "boundary_errors_ms"
         },
-        "source_wav": job.wavs[k],
-        "word_times_from": "corpus" if job.words[k] else "pocketsphinx",
+        "source_wav": source.wav,
+        "word_times_from": "corpus" if source.words else "pocketsphinx",
     }
     info = json.loads(json.dumps(info, default=float).replace("NaN", "null"))
-    _atomic_write(
+    _write_text(
         folder / f"{name}.alignment.json", json.dumps({"key": key, "report": info}, indent=1)
     )
     return info
 
 
-def _safe(utt_id: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.+-]", "_", utt_id)
-
-
-class _atomic:
-    """Write to a temporary file in the same folder, rename on success."""
-
-    def __init__(self, path: Path, mode: str = "w"):
-        self.path, self.mode = Path(path), mode
-
-    def __enter__(self):
-        fd, self.tmp = tempfile.mkstemp(dir=self.path.parent, suffix=".tmp")
-        self.file = os.fdopen(fd, self.mode)
-        return self.file
-
-    def __exit__(self, kind, value, tb):
-        self.file.close()
-        if kind is None:
-            os.replace(self.tmp, self.path)
-        else:
-            Path(self.tmp).unlink(missing_ok=True)
-        return False
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    with _atomic(path, "w") as f:
+def _write_text(path: Path, text: str) -> None:
+    with atomic_file(path, "w") as f:
         f.write(text)
-
-
-def _write_head_csv(path: Path, angles: np.ndarray, fps: float = 120.0) -> None:
-    with _atomic(path, "w") as f:
-        f.write("time_s,pitch_deg,yaw_deg,roll_deg,face_found\n")
-        for t, (p, y, r) in enumerate(np.asarray(angles, float)):
-            f.write(f"{t / fps:.6f},{p:.6f},{y:.6f},{r:.6f},1\n")
-
-
-def _write_textgrid(path: Path, words, duration: float) -> None:
-    from praatio import textgrid
-
-    entries = [(float(s), float(e), str(w)) for w, s, e in words if e > s]
-    end = max([duration] + [e for _, e, _ in entries])
-    grid = textgrid.Textgrid()
-    grid.addTier(textgrid.IntervalTier("words", entries, 0.0, end))
-    tmp = path.with_name(path.name + ".tmp")
-    grid.save(str(tmp), format="long_textgrid", includeBlankSpaces=True)
-    os.replace(tmp, path)
-
-
-def voice_gender(backend: str, voice: str) -> str:
-    """``"F"`` or ``"M"`` for the voices hmjax knows (espeak ``+fN`` variants are female)."""
-    female = re.search(r"\+f\d$", voice) or voice in ("female", "slt", "cmu_us_slt_arctic_hts")
-    return "F" if female or backend == "marytts" else "M"
 
 
 def _write_speakers(folder: Path, utterances, backend: str, voice: str) -> None:
     # Speaker = voice: per-voice mean removal (Sec. 4.1); the session is kept so the
     # synthetic sentence falls in the same cross-validation fold as its natural one.
-    gender = voice_gender(backend, voice)
-    lines = ["name,speaker,session,gender,emotion,source_speaker"]
-    for u in utterances:
-        fields = [
-            _safe(u.id),
-            voice_folder(backend, voice),
-            u.session,
-            gender,
-            u.emotion or "",
-            u.speaker,
-        ]
-        lines.append(",".join(_csv(x) for x in fields))
-    _atomic_write(folder / "speakers.csv", "\n".join(lines) + "\n")
-
-
-def _csv(value) -> str:
-    text = str(value)
-    return '"' + text.replace('"', '""') + '"' if any(c in text for c in ',"\n') else text
+    gender, speaker = voice_gender(backend, voice), voice_folder(backend, voice)
+    rows = [
+        {
+            "name": safe_name(u.id),
+            "speaker": speaker,
+            "session": u.session,
+            "gender": gender,
+            "emotion": u.emotion or "",
+            "source_speaker": u.speaker,
+        }
+        for u in utterances
+    ]
+    write_speakers(folder / "speakers.csv", rows, SPEAKER_COLUMNS)
 
 
 def _features(built: ParallelCorpus, natural_corpus, out_root: Path, num_workers, progress):
     """Load each voice's folder, extract (cached) features, fit the synthetic normaliser."""
-    from hmjax.corpus import load_folder
-    from hmjax.features import (
-        extract_corpus,
-        fit_speaker_normaliser,
-        fit_synthetic_normaliser,
-    )
-
     cache = out_root / "features-cache"
     synthetic, voices = [], []
     for v in built.voices:
@@ -489,71 +457,11 @@ def _features(built: ParallelCorpus, natural_corpus, out_root: Path, num_workers
     )
     if not natural.utterances:
         return
-    norm = fit_speaker_normaliser(natural.speech, natural.speakers)
-    neutral = [u for u in natural.utterances if (u.emotion or "neu") in ("neu", "neutral")]
-    neutral = neutral or natural.utterances  # no emotion labels: all sentences are neutral
-    built.normaliser = fit_synthetic_normaliser(
-        synthetic, voices, norm, [u.speech for u in neutral], [u.speaker for u in neutral]
+    built.normaliser = fit_parallel_normaliser(
+        synthetic,
+        voices,
+        natural.speech,
+        natural.speakers,
+        [u.emotion for u in natural.utterances],
     )
-    _atomic_write(out_root / "synthetic_normaliser.json", built.normaliser.to_json())
-
-
-# --- command line ---------------------------------------------------------------------
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``hmjax corpus parallel``."""
-    parser.add_argument("root", type=Path, help="the natural corpus (folder or IEMOCAP layout)")
-    parser.add_argument(
-        "--layout", choices=("auto", "folder", "iemocap"), default="auto", help="corpus layout"
-    )
-    parser.add_argument("--sessions", nargs="+", default=None, help="IEMOCAP sessions")
-    parser.add_argument("--out", type=Path, default=None, help="output (default ROOT-parallel)")
-    parser.add_argument(
-        "--voices", nargs="+", default=list(DEFAULT_VOICES), help="TTS voices (male, female)"
-    )
-    parser.add_argument(
-        "--backend", choices=("espeak", "festival", "marytts"), default="espeak", help="TTS engine"
-    )
-    parser.add_argument("--mary-url", default=None, help="MaryTTS server base URL")
-    parser.add_argument("--num-workers", type=int, default=None, help="processes (default all)")
-    parser.add_argument("--no-fill", action="store_true", help="keep digital silence")
-    parser.add_argument("--no-features", action="store_true", help="skip feature extraction")
-    parser.add_argument("--force", action="store_true", help="rebuild cached utterances")
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
-
-
-def run(args: argparse.Namespace) -> int:
-    """Build, print the alignment report; 0 when every utterance was built, 1 otherwise."""
-    from hmjax.corpus import load_folder, load_iemocap
-
-    root: Path = args.root
-    if not root.is_dir():
-        print(f"hmjax corpus parallel: {root}: no such directory", file=sys.stderr)
-        return 2
-    layout = args.layout
-    if layout == "auto":
-        layout = "iemocap" if any(root.glob("Session[0-9]*")) else "folder"
-    common = dict(num_workers=args.num_workers, progress=not args.quiet, keep_head=False)
-    if layout == "iemocap":
-        corpus = load_iemocap(root, args.sessions, **common)
-    else:
-        corpus = load_folder(root, **common)
-    options = {"base_url": args.mary_url} if args.mary_url else {}
-    built = build_parallel_corpus(
-        corpus,
-        args.out,
-        voices=args.voices,
-        backend=args.backend,
-        backend_options=options,
-        fill=not args.no_fill,
-        features=not args.no_features,
-        num_workers=args.num_workers,
-        force=args.force,
-        progress=not args.quiet,
-    )
-    if corpus.excluded:
-        print(f"natural corpus: {len(corpus.excluded)} utterances excluded by the reader:")
-        print(corpus.summary(max_lines=20))
-    print(built.report())
-    return 0 if all(not v.failed for v in built.voices) and len(corpus) else 1
+    _write_text(out_root / "synthetic_normaliser.json", built.normaliser.to_json())

@@ -14,7 +14,7 @@ import threading
 import numpy as np
 
 from hmjax.parallel.psola import AlignmentError, resample
-from hmjax.tts._text import TTSError, Word, check_sentence
+from hmjax.tts import TTSError, Word, check_sentence, espeak
 
 # espeak-ng (en-us) phoneme mnemonics -> CMU/ARPAbet phones of the pocketsphinx model.
 ESPEAK_TO_CMU = {
@@ -153,8 +153,6 @@ def force_align(
                 f"forced alignment of {transcript!r}: out-of-vocabulary words {unknown}"
             )
         for word in [w for w in unknown if w not in _ALIGNER.added]:
-            from hmjax.tts import espeak
-
             try:
                 phones = espeak_to_cmu(espeak.phonemes(word, voice))
             except (AlignmentError, TTSError) as error:

@@ -7,25 +7,47 @@
     reproduce(job)                               # Table 1 -> outputs/x/{results,table1.md}
     run_demo("outputs/demo")                     # what `make demo` runs
 
-Modules: :mod:`~hmjax.protocol.data` (FeatureSet: natural, head, aligned synthetic),
-:mod:`~hmjax.protocol.folds` (speaker-disjoint folds, validation split, per-fold
-normalisation), :mod:`~hmjax.protocol.conditions` (M1/C1/C2/C3-1/C3-2 and the grid),
-:mod:`~hmjax.protocol.report` (Table 1, t-tests, Figure 2, trajectories),
-:mod:`~hmjax.protocol.run` (jobs writing parquet parts), :mod:`~hmjax.protocol.config`
-(the typed stage settings the Hydra groups instantiate).
+Modules, in data-flow order: :mod:`~hmjax.protocol.config` (the typed stage settings the
+Hydra groups instantiate; each condition's K and iterations), :mod:`~hmjax.protocol.data`
+(FeatureSet: natural, head, aligned synthetic), :mod:`~hmjax.protocol.folds`
+(speaker-disjoint folds, validation split, per-fold normalisation into
+``FoldData(natural=Split(train=Part, test=Part), synthetic=Split(...))``),
+:mod:`~hmjax.protocol.train` (which condition trains which jDBN),
+:mod:`~hmjax.protocol.score` (metrics, Table 1's rows of a fold),
+:mod:`~hmjax.protocol.grid` (Figure 2's grid), :mod:`~hmjax.protocol.results` (parquet
+parts), :mod:`~hmjax.protocol.report` (Table 1, t-tests, Figure 2, trajectories),
+:mod:`~hmjax.protocol.run` (jobs writing parquet parts), :mod:`~hmjax.protocol.apps`
+(the Hydra entry points). :mod:`~hmjax.protocol.conditions` describes the five
+conditions and re-exports the training and scoring names.
 """
 
+from hmjax.protocol.config import ConditionsConfig, Settings
 from hmjax.protocol.data import FeatureSet, load_feature_set, simulate_feature_set
-from hmjax.protocol.folds import make_folds, prepare_fold, validation_split
+from hmjax.protocol.folds import (
+    FoldData,
+    Part,
+    Split,
+    make_folds,
+    pack_fold,
+    prepare_fold,
+    validation_split,
+)
 from hmjax.protocol.report import select_from_grid, table1
 from hmjax.protocol.run import Job, load_data, render, reproduce, run_demo, sweep
+from hmjax.protocol.train import train_conditions
 
 __all__ = [
+    "ConditionsConfig",
     "FeatureSet",
+    "FoldData",
     "Job",
+    "Part",
+    "Settings",
+    "Split",
     "load_data",
     "load_feature_set",
     "make_folds",
+    "pack_fold",
     "prepare_fold",
     "render",
     "reproduce",
@@ -34,5 +56,6 @@ __all__ = [
     "simulate_feature_set",
     "sweep",
     "table1",
+    "train_conditions",
     "validation_split",
 ]

@@ -1,23 +1,29 @@
 """Typed settings of each pipeline stage, the ``_target_`` of the Hydra groups in ``conf/``.
 
-Every group of ``conf/`` (data, features, model, train, adapt, eval, launcher) instantiates
-one of these frozen dataclasses, so a misspelt key fails at composition time with the
-file and key named, an invalid value (negative iterations, too few folds) fails when the
-group is instantiated with the key and value named, and library code never reads an
-``omegaconf`` object.
+Every group of ``conf/`` (data, features, conditions, model, train, adapt, eval, launcher)
+instantiates one of these frozen dataclasses, so a misspelt key fails at composition time
+with the file and key named, an invalid value (negative iterations, too few folds) fails
+when the group is instantiated with the key and value named, and library code never reads
+an ``omegaconf`` object. :class:`Settings` bundles the groups a protocol run reads.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from typing import NamedTuple
 
 __all__ = [
+    "CONDITIONS",
     "AdaptConfig",
+    "Choice",
+    "ConditionsConfig",
     "DataConfig",
     "EvalConfig",
     "FeaturesConfig",
     "LauncherConfig",
     "ModelConfig",
+    "Settings",
     "TrainConfig",
 ]
 
@@ -90,14 +96,69 @@ class FeaturesConfig:
             raise ValueError("only speaker / per-voice normalisation (the paper's) is built")
 
 
+class Choice(NamedTuple):
+    """The size and training length of one condition's model."""
+
+    num_states: int
+    num_iters: int
+
+
 @dataclass(frozen=True)
-class ModelConfig:
-    """jDBN size and how it is chosen (Sec. 5.1).
+class ConditionsConfig:
+    """K and iteration counts of each condition's model (Table 1; the paper's, Sec. 5.1).
+
+    M1 and C1 are one model (natural speech + head; tested on natural / synthetic speech);
+    C3-1 and C3-2 MAP-adapt that model on the parallel corpus, so they have its K and
+    count adaptation iterations; C2 is a model of its own, trained on the parallel corpus.
+    :meth:`choices` is the per-condition view every reader uses.
 
     Attributes:
-        num_states: K for M1/C1/C3 (paper 18); a sweep job's K.
-        c2_num_states: K for C2 (paper 16).
-        select: ``paper`` (the values here and in ``train``/``adapt``) or ``grid`` (the
+        num_states: K of M1/C1, hence of C3-1/C3-2 (paper 18); a sweep job's K.
+        num_iters: EM iterations of that model (paper 4); the grid adapts it after as many.
+        c2_num_states: K of C2 (paper 16).
+        c2_num_iters: EM iterations of C2 (paper 4).
+        c31_iters: MAP iterations of C3-1, means only (paper 4).
+        c32_iters: MAP iterations of C3-2, means and covariances (paper 2).
+    """
+
+    num_states: int = 18
+    num_iters: int = 4
+    c2_num_states: int = 16
+    c2_num_iters: int = 4
+    c31_iters: int = 4
+    c32_iters: int = 2
+
+    def __post_init__(self):
+        _at_least("conditions", 1, **asdict(self))
+
+    def choices(self, overrides: Mapping[str, tuple[int, int]] | None = None) -> dict[str, Choice]:
+        """``{condition: Choice(num_states, num_iters)}`` of all five conditions.
+
+        Args:
+            overrides: ``{condition: (num_states, iterations)}`` replacing these settings
+                (e.g. the validation grid's selection). C1 is always M1's model, and C3-1
+                and C3-2 always have M1's K: only their iteration counts are taken.
+        """
+        given = dict(overrides or {})
+        m1 = Choice(*given.get("M1", (self.num_states, self.num_iters)))
+        c2 = Choice(*given.get("C2", (self.c2_num_states, self.c2_num_iters)))
+        c31 = given.get("C3-1", (m1.num_states, self.c31_iters))[1]
+        c32 = given.get("C3-2", (m1.num_states, self.c32_iters))[1]
+        return {
+            "M1": m1,
+            "C1": m1,
+            "C2": c2,
+            "C3-1": Choice(m1.num_states, c31),
+            "C3-2": Choice(m1.num_states, c32),
+        }
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """How the jDBNs are chosen and used (Sec. 5.1); their K is in :class:`ConditionsConfig`.
+
+    Attributes:
+        select: ``paper`` (the K and iterations of ``conditions``) or ``grid`` (the
             validation grid's best, see :func:`hmjax.protocol.select_from_grid`).
         grid_states: state counts of the grid (paper's Figure 2: 8-26 step 2).
         covariance_reg: covariance floor scale (:func:`hmjax.em.m_step`).
@@ -105,8 +166,6 @@ class ModelConfig:
         smooth_hz: optional low-pass of the synthesized angles.
     """
 
-    num_states: int = 18
-    c2_num_states: int = 16
     select: str = "paper"
     grid_states: tuple[int, ...] = tuple(range(8, 28, 2))
     covariance_reg: float = 1e-3
@@ -119,7 +178,6 @@ class ModelConfig:
             raise ValueError(f"model.select must be 'paper' or 'grid', got {self.select!r}")
         from hmjax.synthesis import METHODS
 
-        _at_least("model", 1, num_states=self.num_states, c2_num_states=self.c2_num_states)
         if not self.grid_states or min(self.grid_states) < 1:
             raise ValueError(f"model.grid_states must be state counts >= 1, got {self.grid_states}")
         _at_least("model", 0, covariance_reg=self.covariance_reg)
@@ -131,63 +189,48 @@ class ModelConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """EM iterations (paper: 4 for the natural model and for C2) and the grid's range.
+    """EM training: the grid's iterations, the seed, LBG's subset (the iterations of each
+    condition's model are in :class:`ConditionsConfig`).
 
     Attributes:
+        grid_iters: EM iterations of the grid (1..``grid_iters`` from one run per K).
+        seed: seed of the LBG initialisations and the validation split.
         init_max_frames: LBG initialisation runs on a random subset of whole training
             utterances with about this many frames (``None``: all); EM always uses every
             frame. 300,000 frames are ample for 8-26 codewords and keep initialisation
             from dominating the protocol's time at IEMOCAP scale.
     """
 
-    num_iters: int = 4
-    c2_num_iters: int = 4
     grid_iters: int = 6
     seed: int = 0
     init_max_frames: int | None = 300_000
 
     def __post_init__(self):
-        _at_least(
-            "train",
-            1,
-            num_iters=self.num_iters,
-            c2_num_iters=self.c2_num_iters,
-            grid_iters=self.grid_iters,
-            init_max_frames=self.init_max_frames,
-        )
+        _at_least("train", 1, grid_iters=self.grid_iters, init_max_frames=self.init_max_frames)
 
 
 @dataclass(frozen=True)
 class AdaptConfig:
-    """MAP adaptation (Sec. 4.3; :class:`hmjax.adapt.MAPOptions`).
+    r"""MAP adaptation (Sec. 4.3; :class:`hmjax.adapt.MAPOptions`); the iterations of C3-1
+    and C3-2 are in :class:`ConditionsConfig`.
 
     Attributes:
         prior_weight: $n_p/(n_p + n)$ (paper 0.5).
-        relevance: relevance factor $\\tau$ instead of a fixed weight.
+        relevance: relevance factor $\tau$ instead of a fixed weight.
         covariance_form: ``paper`` (Eq. 2) or ``normal_wishart``.
-        c31_iters: C3-1 (means only) iterations, paper 4.
-        c32_iters: C3-2 (means and covariances) iterations, paper 2.
         grid_iters: adaptation iterations of the grid.
     """
 
     prior_weight: float = 0.5
     relevance: float | None = None
     covariance_form: str = "paper"
-    c31_iters: int = 4
-    c32_iters: int = 2
     grid_iters: int = 6
 
     def __post_init__(self):
         from hmjax.adapt import MAPOptions
 
         MAPOptions(self.prior_weight, self.relevance, False, self.covariance_form).check()
-        _at_least(
-            "adapt",
-            1,
-            c31_iters=self.c31_iters,
-            c32_iters=self.c32_iters,
-            grid_iters=self.grid_iters,
-        )
+        _at_least("adapt", 1, grid_iters=self.grid_iters)
 
 
 @dataclass(frozen=True)
@@ -261,3 +304,27 @@ class LauncherConfig:
 
     def __post_init__(self):
         _at_least("launcher", 1, host_devices=self.host_devices, jobs_per_host=self.jobs_per_host)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The stage settings a protocol run needs (from the Hydra groups)."""
+
+    conditions: ConditionsConfig = ConditionsConfig()
+    model: ModelConfig = ModelConfig()
+    train: TrainConfig = TrainConfig()
+    adapt: AdaptConfig = AdaptConfig()
+    eval: EvalConfig = EvalConfig()
+    progress: bool = True
+
+    def map_options(self, update_covs: bool):
+        """The :class:`hmjax.adapt.MAPOptions` of C3-1 (``update_covs=False``) or C3-2."""
+        from hmjax.adapt import MAPOptions
+
+        return MAPOptions(
+            prior_weight=self.adapt.prior_weight,
+            relevance=self.adapt.relevance,
+            update_covs=update_covs,
+            covariance_form=self.adapt.covariance_form,
+            covariance_reg=self.model.covariance_reg,
+        )

@@ -9,20 +9,35 @@ per-voice synthetic normalisation, fitted again per fold with
 builder stores). A test speaker's mean is taken from that speaker's own speech (never its
 head motion), as the paper normalises every speaker by its own mean; synthetic test speech
 uses the voice statistics of the training part.
+
+:func:`prepare_fold` returns ``FoldData(natural=Split(train=Part, test=Part),
+synthetic=Split(...))``; :func:`pack_fold` packs the parts that a set of conditions uses,
+once per fold, so every condition and state count reuses the same batches.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from hmjax.batching import bucket
+from hmjax.batching import Batch, Layout, bucket, pack
+from hmjax.emissions import featurize
 from hmjax.protocol.data import NEUTRAL, FeatureSet
 
-__all__ = ["FoldData", "make_folds", "prepare_fold", "validation_split"]
+__all__ = [
+    "FoldData",
+    "Packed",
+    "Part",
+    "Split",
+    "make_folds",
+    "pack_fold",
+    "pack_part",
+    "prepare_fold",
+    "validation_split",
+]
 
 
 def make_folds(fs: FeatureSet, num_folds: int = 5) -> list[np.ndarray]:
@@ -79,61 +94,112 @@ def validation_split(
     return np.flatnonzero(~is_val), np.flatnonzero(is_val)
 
 
-@dataclass
-class FoldData:
-    """Normalised training and test sequences of one fold (lists of numpy arrays).
+class Packed(NamedTuple):
+    """A packed data set: the batch, where each sequence sits, and the EM features (``None``
+    for speech only)."""
 
-    Synthetic items are (utterance, voice) pairs: both voices' versions of a sentence are
-    separate training and test items sharing the original head motion.
+    batch: Batch
+    layout: Layout
+    features: Any
+    mesh: Any = None
+
+
+@dataclass(frozen=True, eq=False)
+class Part:
+    """Normalised sequences of one side of a split, and what they are.
+
+    Attributes:
+        speech: speech ``(T_i, 6)`` per item.
+        head: the original head angles ``(T_i, 3)`` (degrees) of each item.
+        ids: the utterance of each item.
+        voices: the TTS voice of each item (``""`` for natural speech).
+        packed: the items packed as the protocol uses them (:func:`pack_fold`: training
+            parts with head and EM features, test parts speech only), or ``None``.
     """
 
-    train_natural: list[np.ndarray]
-    train_head: list[np.ndarray]
-    train_synthetic: list[np.ndarray]
-    train_synthetic_head: list[np.ndarray]
-    test_ids: list[str]
-    test_natural: list[np.ndarray]
-    test_head: list[np.ndarray]
-    test_synthetic: list[np.ndarray]
-    test_synthetic_head: list[np.ndarray]
-    test_synthetic_ids: list[str]
-    test_synthetic_voices: list[str]
+    speech: list[np.ndarray]
+    head: list[np.ndarray]
+    ids: list[str]
+    voices: list[str]
+    packed: Packed | None = None
+
+    def __len__(self) -> int:
+        return len(self.speech)
+
+
+@dataclass(frozen=True, eq=False)
+class Split:
+    """The training and test parts of one kind of speech in a fold."""
+
+    train: Part
+    test: Part
+
+
+@dataclass(frozen=True, eq=False)
+class FoldData:
+    """Normalised training and test data of one fold (:func:`prepare_fold`).
+
+    Attributes:
+        natural: natural speech with the original head, one item per utterance.
+        synthetic: the parallel corpus: one item per (utterance, voice), both voices'
+            versions of a sentence sharing the original head motion.
+        normalisers: the fitted normalisers (``natural``, ``synthetic``) as dicts.
+        lane_length: lane length of every packed part (one for all folds: fewer shapes
+            to compile).
+        mesh: the devices every packed part's lanes are sharded over
+            (:func:`hmjax.devices.lanes_mesh`; ``None``: one device), and so the ones its
+            training runs on.
+    """
+
+    natural: Split
+    synthetic: Split
     normalisers: dict
-    lane_length: int | None = None
-    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+    lane_length: int
+    mesh: Any = None
 
-    def cached(self, key, make):
-        """``make()``, computed once per fold and ``key`` (packed batches, metric
-        references) and kept with the fold."""
-        if key not in self._cache:
-            self._cache[key] = make()
-        return self._cache[key]
-
-    def packed(self, speech: str, head: str | None = None) -> Packed:
-        """The sequences of attribute ``speech`` (with ``head``) packed once per fold and
-        kept: every state count of the grid and every condition reuses the same batch
-        (and, for training, its quadratic features). Lanes are ``lane_length`` long."""
-
-        def make():
-            from hmjax.batching import pack
-            from hmjax.emissions import featurize
-
-            batch, layout = pack(
-                getattr(self, speech),
-                None if head is None else getattr(self, head),
-                lane_length=self.lane_length,
-            )
-            return Packed(batch, layout, None if head is None else featurize(batch))
-
-        return self.cached(("packed", speech, head), make)
+    def tested_on(self, condition: str) -> Split:
+        """The speech a condition is tested with: natural for M1, else the parallel corpus."""
+        return self.natural if condition == "M1" else self.synthetic
 
 
-class Packed(NamedTuple):
-    """A packed data set: the batch, where each sequence sits, and the EM features."""
+#: Conditions whose model is the natural one (M1, C1) or adapts it (C3-1, C3-2).
+USES_NATURAL_MODEL = frozenset({"M1", "C1", "C3-1", "C3-2"})
+#: Conditions trained or adapted on the parallel corpus.
+USES_PARALLEL_CORPUS = frozenset({"C2", "C3-1", "C3-2"})
 
-    batch: Any
-    layout: Any
-    features: Any
+
+def pack_part(part: Part, lane_length: int, *, with_head: bool, mesh=None) -> Part:
+    """``part`` with :attr:`Part.packed` set: packed into lanes of ``lane_length`` frames
+    (sharded over ``mesh``), with the head and its EM features (training) or speech only
+    (synthesis)."""
+    head = part.head if with_head else None
+    batch, layout = pack(part.speech, head, lane_length=lane_length, mesh=mesh)
+    features = featurize(batch) if with_head else None
+    return replace(part, packed=Packed(batch, layout, features, mesh))
+
+
+def pack_fold(fd: FoldData, conditions: Sequence[str], *, test: bool = True) -> FoldData:
+    """``fd`` with the parts that ``conditions`` train on (and, with ``test``, are tested
+    on) packed; parts already packed are kept.
+
+    Packing once per fold lets every state count of the grid and every condition reuse the
+    same batches (and, for training, their quadratic features).
+    """
+    wanted = set(conditions)
+
+    def packed(part: Part, needed: bool, with_head: bool) -> Part:
+        if not needed or part.packed is not None:
+            return part
+        return pack_part(part, fd.lane_length, with_head=with_head, mesh=fd.mesh)
+
+    def split(old: Split, train: bool, tested: bool) -> Split:
+        return Split(packed(old.train, train, True), packed(old.test, test and tested, False))
+
+    return replace(
+        fd,
+        natural=split(fd.natural, bool(wanted & USES_NATURAL_MODEL), "M1" in wanted),
+        synthetic=split(fd.synthetic, bool(wanted & USES_PARALLEL_CORPUS), bool(wanted - {"M1"})),
+    )
 
 
 def _synthetic_items(fs: FeatureSet, index: Sequence[int]):
@@ -145,8 +211,11 @@ def _synthetic_items(fs: FeatureSet, index: Sequence[int]):
     return items
 
 
-def prepare_fold(fs: FeatureSet, train: Sequence[int], test: Sequence[int]) -> FoldData:
-    """Fit the normalisers on ``train`` and apply them to both parts."""
+def prepare_fold(
+    fs: FeatureSet, train: Sequence[int], test: Sequence[int], *, mesh=None
+) -> FoldData:
+    """Fit the normalisers on ``train`` and apply them to both parts; ``mesh``: the
+    devices the parts will be packed and trained on (:attr:`FoldData.mesh`)."""
     from hmjax.features import fit_speaker_normaliser, fit_synthetic_normaliser
 
     train, test = list(train), list(test)
@@ -170,19 +239,22 @@ def prepare_fold(fs: FeatureSet, train: Sequence[int], test: Sequence[int]) -> F
     )
     syn_test = _synthetic_items(fs, test)
     nat = lambda idx: [natural.apply(fs.natural[i], fs.speakers[i]) for i in idx]
+
+    def natural_part(idx):
+        return Part(nat(idx), [fs.head[i] for i in idx], [fs.ids[i] for i in idx], [""] * len(idx))
+
+    def synthetic_part(items):
+        return Part(
+            [synthetic.apply(x, v) for _, v, x in items],
+            [fs.head[i] for i, _, _ in items],
+            [fs.ids[i] for i, _, _ in items],
+            [v for _, v, _ in items],
+        )
+
     return FoldData(
-        train_natural=nat(train),
-        train_head=[fs.head[i] for i in train],
-        train_synthetic=[synthetic.apply(x, v) for _, v, x in syn_train],
-        train_synthetic_head=[fs.head[i] for i, _, _ in syn_train],
-        test_ids=[fs.ids[i] for i in test],
-        test_natural=nat(test),
-        test_head=[fs.head[i] for i in test],
-        test_synthetic=[synthetic.apply(x, v) for _, v, x in syn_test],
-        test_synthetic_head=[fs.head[i] for i, _, _ in syn_test],
-        test_synthetic_ids=[fs.ids[i] for i, _, _ in syn_test],
-        test_synthetic_voices=[v for _, v, _ in syn_test],
+        natural=Split(natural_part(train), natural_part(test)),
+        synthetic=Split(synthetic_part(syn_train), synthetic_part(syn_test)),
         normalisers={"natural": natural.to_dict(), "synthetic": synthetic.to_dict()},
-        # One lane length for every part of every fold: fewer shapes to compile.
         lane_length=bucket(max(32, max(len(x) for x in fs.natural)), 3),
+        mesh=mesh,
     )

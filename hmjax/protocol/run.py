@@ -9,10 +9,10 @@ Entry points (the Hydra apps in ``experiments/`` are thin wrappers around them):
 - :func:`run_demo`: what ``make demo`` runs (``hmjax demo``).
 
 Every unit of work (a CV fold, a grid state count) writes its own part atomically
-(:mod:`hmjax.results`); a unit that fails is recorded under ``results/_failed`` and the job
+(:mod:`hmjax.protocol.results`); a unit that fails is recorded under ``results/_failed`` and the job
 goes on with the others, then exits non-zero naming them. With ``Job.resume`` (the apps'
 default, ``resume=true``) a unit whose part is already finished for the same config hash
-is skipped (:func:`hmjax.results.check_part`), so a killed run or sweep picks up where it
+is skipped (:func:`hmjax.protocol.results.check_part`), so a killed run or sweep picks up where it
 stopped; the code version is not part of that identity (it is recorded in every row, and
 a skipped part of another code version is pointed out). Bad input that no unit can run
 with (a missing corpus, more folds than speakers) raises :class:`InputError` before any
@@ -34,19 +34,21 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
-from hmjax import results as results_io
-from hmjax.protocol.conditions import Settings, grid_rows, table1_rows
+from hmjax.protocol import results as results_io
 from hmjax.protocol.config import (
     AdaptConfig,
+    ConditionsConfig,
     DataConfig,
     EvalConfig,
     FeaturesConfig,
     LauncherConfig,
     ModelConfig,
+    Settings,
     TrainConfig,
 )
 from hmjax.protocol.data import FeatureSet, load_feature_set, simulate_feature_set
-from hmjax.protocol.folds import make_folds, prepare_fold, validation_split
+from hmjax.protocol.folds import make_folds, pack_fold, prepare_fold, validation_split
+from hmjax.protocol.grid import grid_rows
 from hmjax.protocol.report import (
     figure2,
     select_from_grid,
@@ -55,6 +57,7 @@ from hmjax.protocol.report import (
     utterance_table,
 )
 from hmjax.protocol.runtime import code_version, setup_jax
+from hmjax.protocol.score import scored_parts, table1_rows
 
 __all__ = [
     "Failure",
@@ -74,6 +77,12 @@ class InputError(ValueError):
 
     The Hydra apps print it without a traceback and exit non-zero.
     """
+
+
+#: The config groups of an experiment's settings (its config hash covers them).
+SETTING_GROUPS = ("data", "features", "conditions", "model", "train", "adapt", "eval")
+#: The key a sweep job varies: one state count of the grid per job.
+SWEEP_KEY = "conditions.num_states"
 
 
 class Failure(NamedTuple):
@@ -99,6 +108,7 @@ class Job:
 
     data: DataConfig = field(default_factory=DataConfig)
     features: FeaturesConfig = field(default_factory=FeaturesConfig)
+    conditions: ConditionsConfig = field(default_factory=ConditionsConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     adapt: AdaptConfig = field(default_factory=AdaptConfig)
@@ -119,8 +129,7 @@ class Job:
         from omegaconf import OmegaConf
 
         groups = {
-            name: instantiate(cfg[name], _convert_="all")
-            for name in ("data", "features", "model", "train", "adapt", "eval", "launcher")
+            name: instantiate(cfg[name], _convert_="all") for name in (*SETTING_GROUPS, "launcher")
         }
         return cls(
             **groups,
@@ -133,7 +142,14 @@ class Job:
 
     @property
     def settings(self) -> Settings:
-        return Settings(self.model, self.train, self.adapt, self.eval, self.launcher.progress)
+        return Settings(
+            conditions=self.conditions,
+            model=self.model,
+            train=self.train,
+            adapt=self.adapt,
+            eval=self.eval,
+            progress=self.launcher.progress,
+        )
 
     @property
     def results_dir(self) -> Path:
@@ -143,10 +159,7 @@ class Job:
         """Hash of the experiment's stage settings (the instantiated groups, so a Hydra job
         and a hand-built :class:`Job` agree), without paths, launcher, ``eval.fold``,
         ``model.grid_states`` and the dotted keys in ``drop`` (multirun axes)."""
-        cfg = {
-            k: _plain(getattr(self, k))
-            for k in ("data", "features", "model", "train", "adapt", "eval")
-        }
+        cfg = self._groups()
         cfg = json.loads(json.dumps(cfg, default=str))
         cfg["eval"].pop("fold", None)
         cfg["model"].pop("grid_states", None)
@@ -159,11 +172,21 @@ class Job:
     def config_yaml(self) -> str:
         from omegaconf import OmegaConf
 
-        cfg = self.config or {
-            k: _plain(getattr(self, k))
-            for k in ("data", "features", "model", "train", "adapt", "eval")
-        }
+        cfg = self.config or self._groups()
         return OmegaConf.to_yaml(OmegaConf.create(json.loads(json.dumps(cfg, default=str))))
+
+    def _groups(self) -> dict:
+        """The groups of :data:`SETTING_GROUPS` as plain dicts."""
+        groups = (
+            self.data,
+            self.features,
+            self.conditions,
+            self.model,
+            self.train,
+            self.adapt,
+            self.eval,
+        )
+        return {name: _plain(obj) for name, obj in zip(SETTING_GROUPS, groups, strict=True)}
 
     def timed(self, name: str, start: float) -> None:
         self.stages[name] = self.stages.get(name, 0.0) + time.perf_counter() - start
@@ -233,7 +256,7 @@ def ensure_demo_corpus(
 ) -> None:
     """Generate the SIMULATED demo corpus at ``root`` unless a complete one with the same
     settings is there (its manifest says so)."""
-    from hmjax.corpus.demo import MANIFEST, generate_demo_corpus
+    from hmjax.simulated import MANIFEST, generate_demo_corpus
 
     manifest = root / MANIFEST
     if manifest.is_file():
@@ -287,7 +310,7 @@ def _unit(job: Job, name: str, fn) -> Any:
 
 def _grid_unit(job: Job, k: int, fold: int | None = None) -> str:
     split = "validation" if fold is None else f"test{fold}"
-    return f"grid-{split}-K{k}-{job.config_hash(drop=('model.num_states',))}"
+    return f"grid-{split}-K{k}-{job.config_hash(drop=(SWEEP_KEY,))}"
 
 
 def _cv_unit(job: Job, fold: int) -> str:
@@ -320,6 +343,14 @@ def _todo(job: Job, stage: str, units: Mapping[Any, str], chash: str) -> list:
     return todo
 
 
+def job_mesh():
+    """The devices a job's folds are packed and trained on: every local device, as
+    :func:`~hmjax.protocol.runtime.setup_jax` set them up (``None`` for one)."""
+    from hmjax.devices import lanes_mesh
+
+    return lanes_mesh()
+
+
 def run_grid(job: Job, fs: FeatureSet, states, *, fold: int | None = None) -> None:
     """The validation grid (or, with ``fold``, the grid on CV fold ``fold``); one part per
     K in ``states``. Failed units go to ``job.failures``."""
@@ -334,9 +365,11 @@ def run_grid(job: Job, fs: FeatureSet, states, *, fold: int | None = None) -> No
         test = folds[fold]
         train = np.concatenate([f for i, f in enumerate(folds) if i != fold])
         split, fold_label = "test", fold
-    fd = prepare_fold(fs, train, test)
+    conditions = job.eval.grid_conditions
+    fd = pack_fold(prepare_fold(fs, train, test, mesh=job_mesh()), conditions)
+    tests = scored_parts(fd, conditions, job.settings)  # shared by every state count
     job.timed("grid: normalise", start)
-    chash = job.config_hash(drop=("model.num_states",))
+    chash = job.config_hash(drop=(SWEEP_KEY,))
     pending: list = []  # (name, future rows): scoring overlaps the next K's training
 
     def finish():
@@ -352,7 +385,14 @@ def run_grid(job: Job, fs: FeatureSet, states, *, fold: int | None = None) -> No
                 def unit(k=k):
                     key = jax.random.key(job.train.seed + 1000 * k)
                     return grid_rows(
-                        fd, fold_label, job.settings, key, k, split=split, executor=executor
+                        fd,
+                        fold_label,
+                        job.settings,
+                        key,
+                        k,
+                        split=split,
+                        executor=executor,
+                        tests=tests,
                     )
 
                 rows = _unit(job, name, unit)
@@ -382,7 +422,7 @@ def run_cv(job: Job, fs: FeatureSet, wanted, choices=None) -> dict:
         def unit(f=f, name=name):
             tick = time.perf_counter()
             train = np.concatenate([x for i, x in enumerate(folds) if i != f])
-            fd = prepare_fold(fs, train, folds[f])
+            fd = prepare_fold(fs, train, folds[f], mesh=job_mesh())
             job.timed("cv: normalise", tick)
             tick = time.perf_counter()
             rows, ex = table1_rows(fd, f, job.settings, jax.random.key(job.train.seed + f), choices)
@@ -410,21 +450,14 @@ def render(job: Job, examples: Mapping | None = None, *, quiet: bool = False) ->
     results_io.collect(job.results_dir, out / "results.parquet")
     text = None
     cv = rows[(rows.stage == "cv") & (rows.config_hash == job.config_hash())]
-    grid = rows[
-        (rows.stage == "grid") & (rows.config_hash == job.config_hash(drop=("model.num_states",)))
-    ]
+    grid = rows[(rows.stage == "grid") & (rows.config_hash == job.config_hash(drop=(SWEEP_KEY,)))]
     corpus = ", ".join(sorted(set(rows.corpus)))
     chosen = None
     if not grid.empty:
         chosen = (
             select_from_grid(grid[grid.split == "validation"])
             if job.model.select == "grid"
-            else {
-                "M1": (job.model.num_states, job.train.num_iters),
-                "C2": (job.model.c2_num_states, job.train.c2_num_iters),
-                "C3-1": (job.model.num_states, job.adapt.c31_iters),
-                "C3-2": (job.model.num_states, job.adapt.c32_iters),
-            }
+            else job.conditions.choices()
         )
         val = grid[grid.split == "validation"]
         figure2(
@@ -459,7 +492,7 @@ def reproduce(job: Job) -> int:
     """
     t0 = time.perf_counter()
     setup_jax(job.launcher)
-    grid_hash = job.config_hash(drop=("model.num_states",))
+    grid_hash = job.config_hash(drop=(SWEEP_KEY,))
     states = []
     if job.grid or job.model.select == "grid":
         units = {k: _grid_unit(job, k) for k in job.model.grid_states}
@@ -497,12 +530,12 @@ def reproduce(job: Job) -> int:
 
 
 def sweep(job: Job) -> int:
-    """One job of the Figure 2 sweep: ``model.num_states`` on the validation split, or on
-    CV fold ``eval.fold`` when set. Returns the exit status (as :func:`reproduce`)."""
+    """One job of the Figure 2 sweep: ``conditions.num_states`` on the validation split, or
+    on CV fold ``eval.fold`` when set. Returns the exit status (as :func:`reproduce`)."""
     setup_jax(job.launcher)
-    k, fold = job.model.num_states, job.eval.fold
+    k, fold = job.conditions.num_states, job.eval.fold
     units = {k: _grid_unit(job, k, fold)}
-    if _todo(job, "grid", units, job.config_hash(drop=("model.num_states",))):
+    if _todo(job, "grid", units, job.config_hash(drop=(SWEEP_KEY,))):
         fs = load_data(job)
         check_data(job, fs, validation=fold is None, folds=fold is not None)
         run_grid(job, fs, [k], fold=fold)

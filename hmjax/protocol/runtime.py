@@ -26,7 +26,7 @@ def setup_jax(launcher: LauncherConfig) -> dict:
     Returns:
         What was set, for the log.
     """
-    from hmjax.features.parallel import available_cores
+    from hmjax.features.workers import available_cores
 
     os.environ.setdefault("JAX_PLATFORMS", launcher.jax_platforms)
     done = {"jax_platforms": os.environ["JAX_PLATFORMS"]}

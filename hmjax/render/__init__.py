@@ -11,18 +11,17 @@
                  labels=["C1", "C2", "C3-1"])                             # side by side
     render_clips("clips/", {"C1": a1, "C3-1": a3}, audio_path="take.wav")  # one file each
 
-Names are imported on first use (the BVH reader is used by corpus loading, which should
-not pay for the renderer).
+The BVH names are those of :mod:`hmjax.formats.bvh`; the renderer's names are imported on
+first use (``import hmjax.render`` does not pay for Pillow and ffmpeg).
 """
 
 from __future__ import annotations
 
 import importlib
 
+from hmjax.formats.bvh import BVH_CHANNEL_ORDERS, read_bvh, write_bvh
+
 _EXPORTS = {
-    "BVH_CHANNEL_ORDERS": "hmjax.render.bvh",
-    "read_bvh": "hmjax.render.bvh",
-    "write_bvh": "hmjax.render.bvh",
     "HeadMesh": "hmjax.render.head",
     "head_mesh": "hmjax.render.head",
     "RenderError": "hmjax.render.video",
@@ -32,7 +31,7 @@ _EXPORTS = {
     "render_video": "hmjax.render.video",
 }
 
-__all__ = sorted(_EXPORTS)
+__all__ = ["BVH_CHANNEL_ORDERS", "read_bvh", "write_bvh"] + sorted(_EXPORTS)
 
 
 def __getattr__(name: str):

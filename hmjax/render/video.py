@@ -8,7 +8,7 @@
     render_clips("clips/", {"C1": c1, "C2": c2, "C3-1": c31}, audio_path="take.wav")
 
 Angles are degrees (pitch, yaw, roll) at ``fps`` (the model's 120), in the convention of
-:mod:`hmjax.render.bvh`: the camera faces the head, so pitch > 0 moves the nose down,
+:mod:`hmjax.formats.bvh`: the camera faces the head, so pitch > 0 moves the nose down,
 yaw > 0 turns it to the viewer's right (the head's left) and roll > 0 tilts the top of the
 head to the viewer's left. Frame ``k`` of the video shows the pose at ``k / video_fps`` s,
 the mean pose over that frame's interval (a box filter of ``fps / video_fps`` samples, then
@@ -30,7 +30,6 @@ seconds (see the README for the measured numbers); drawing is
 from __future__ import annotations
 
 import os
-import re
 import subprocess
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -38,6 +37,8 @@ from pathlib import Path
 import numpy as np
 
 from hmjax.files import atomic_path
+from hmjax.formats.motion import check_angles, resample_angles
+from hmjax.formats.names import safe_name
 
 __all__ = ["RenderError", "ffmpeg_exe", "render_clips", "render_frames", "render_video"]
 
@@ -184,7 +185,7 @@ def render_clips(
     Other options are those of :func:`render_video`.
     """
     out_dir = Path(out_dir)
-    names = {label: re.sub(r"[^A-Za-z0-9_.+-]", "_", str(label)) for label in angles_by_label}
+    names = {label: safe_name(label) for label in angles_by_label}
     if len(set(names.values())) != len(names):
         raise ValueError(f"labels {list(names)} give clashing file names {list(names.values())}")
     return {
@@ -218,8 +219,6 @@ def resample_poses(angles: np.ndarray, fps: float, video_fps: float, num_frames:
     """(num_frames, 3) poses at ``k / video_fps``: box-filtered over a video frame, then
     linearly interpolated; the last pose is held past the end of the track."""
     from scipy.ndimage import convolve1d
-
-    from hmjax.features.headmotion import resample_angles
 
     a = np.asarray(angles, dtype=np.float64)
     width = int(round(fps / video_fps))
@@ -292,8 +291,6 @@ def _tracks(angles, where) -> list[np.ndarray]:
         isinstance(angles, Sequence) and angles and np.ndim(angles[0]) == 1
     ):
         angles = [angles]
-    from hmjax.render.bvh import check_angles
-
     if not len(angles):
         raise ValueError(f"{where}: no motion track given")
     names = [f"track {i}" if len(angles) > 1 else "angles" for i in range(len(angles))]

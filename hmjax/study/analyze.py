@@ -15,10 +15,8 @@ Dunn's test assume; ratings of one rater are not modelled as repeated measures.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import sys
 from collections.abc import Sequence
 from itertools import combinations
 from pathlib import Path
@@ -30,14 +28,12 @@ import pandas as pd
 __all__ = [
     "Analysis",
     "StudyDataError",
-    "add_arguments",
     "analyze",
     "condition_order",
     "dunn_test",
     "figure4",
     "p_adjust",
     "read_ratings",
-    "run",
     "significant_pairs",
     "write_report",
 ]
@@ -399,31 +395,3 @@ def write_report(analysis: Analysis, out: str | Path, source: str = "") -> dict[
     paths["markdown"].write_text(markdown(analysis, source))
     figure4(analysis, paths["figure"])
     return paths
-
-
-# ---- command line -----------------------------------------------------------------------
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``hmjax study analyze``."""
-    parser.add_argument("ratings", type=Path, help="ratings JSONL written by `hmjax study serve`")
-    parser.add_argument("--out", type=Path, required=True, help="folder for the report")
-    parser.add_argument(
-        "--correction",
-        choices=("holm", "bonferroni"),
-        default="holm",
-        help="adjustment of Dunn's pairwise p-values (holm)",
-    )
-
-
-def run(args: argparse.Namespace) -> int:
-    """Analyse and print the markdown summary; 2 on unusable input."""
-    try:
-        analysis = analyze(read_ratings(args.ratings), args.correction)
-    except StudyDataError as err:
-        print(f"hmjax study analyze: error: {err}", file=sys.stderr)
-        return 2
-    paths = write_report(analysis, args.out, source=str(args.ratings))
-    print(paths["markdown"].read_text())
-    print("wrote " + ", ".join(str(p) for p in paths.values()))
-    return 0

@@ -28,9 +28,8 @@ speech under the conditions of Table 1, on segments of two consecutive turns. He
 
 from __future__ import annotations
 
-import argparse
 import re
-import sys
+import shutil
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -38,15 +37,14 @@ from pathlib import Path
 
 import numpy as np
 
+from hmjax.errors import BadInputError
 from hmjax.study.layout import Study, StudyError, check_conditions, write_study
 
 __all__ = [
     "CONDITIONS",
     "SegmentPlan",
-    "add_arguments",
     "build_study",
     "consecutive_pairs",
-    "run",
     "segment_audio",
     "segment_motion",
     "select_segments",
@@ -136,7 +134,7 @@ def train_models(fd, conditions: Sequence[str], settings, key) -> dict:
     from hmjax.protocol.conditions import train_conditions
 
     wanted = [c for c in conditions if c != "original"]
-    return {c: m[0] for c, m in train_conditions(fd, wanted, settings, key).items()}
+    return {c: m.params for c, m in train_conditions(fd, wanted, settings, key).items()}
 
 
 def segment_motion(fd, fs, plans: Sequence[SegmentPlan], models: dict, conditions, settings):
@@ -144,16 +142,12 @@ def segment_motion(fd, fs, plans: Sequence[SegmentPlan], models: dict, condition
     two turns' normalised synthetic speech as one sequence; ``original``: the recording."""
     from hmjax.protocol.conditions import synthesize
 
-    where = {
-        (u, v): k
-        for k, (u, v) in enumerate(
-            zip(fd.test_synthetic_ids, fd.test_synthetic_voices, strict=True)
-        )
-    }
+    test = fd.synthetic.test
+    where = {(u, v): k for k, (u, v) in enumerate(zip(test.ids, test.voices, strict=True))}
     speech, heads = [], []
     for plan in plans:
         parts = [where[(fs.ids[i], plan.voice)] for i in plan.utterances]
-        speech.append(np.concatenate([fd.test_synthetic[k] for k in parts]))
+        speech.append(np.concatenate([test.speech[k] for k in parts]))
         heads.append(np.concatenate([fs.head[i] for i in plan.utterances]))
     out = {p.id: {} for p in plans}
     for condition in conditions:
@@ -198,7 +192,6 @@ def _parallel_root(root: Path, parallel_root: Path | None) -> Path:
 
 def _genders(root: Path, parallel_root: Path, voices) -> tuple[dict, dict]:
     from hmjax.corpus.folder import read_speakers
-    from hmjax.features.errors import BadInputError
 
     def table(path):
         try:
@@ -253,6 +246,7 @@ def build_study(
     """
     import jax
 
+    from hmjax.devices import lanes_mesh
     from hmjax.protocol import load_feature_set, prepare_fold, validation_split
     from hmjax.protocol.conditions import Settings
     from hmjax.protocol.runtime import code_version
@@ -265,8 +259,6 @@ def build_study(
     if (out / "manifest.json").exists() and not overwrite:
         raise StudyError(f"{out}: already holds a study (manifest.json); pass --overwrite")
     if overwrite:
-        import shutil
-
         for sub in ("audio", "motion", ".render"):  # ours; stale segments must not linger
             if (out / sub).is_dir():
                 shutil.rmtree(out / sub)
@@ -286,7 +278,7 @@ def build_study(
 
     tick = time.perf_counter()
     train, test = validation_split(fs, test_fraction, seed)
-    fd = prepare_fold(fs, train, test)
+    fd = prepare_fold(fs, train, test, mesh=lanes_mesh())  # hmjax --host-devices N
     voice_genders, speaker_genders = _genders(root, parallel, fs.voices)
     rng = np.random.default_rng([seed, 53])
     plans = select_segments(fs, test, num_segments, rng, voice_genders, speaker_genders)
@@ -320,19 +312,19 @@ def build_study(
         }
         say(f"rendered {plan.id} ({n}/{len(plans)}, {seconds:.1f} s x {len(conditions)})")
     timings["render"] = time.perf_counter() - tick
-    m, t, ad = settings.model, settings.train, settings.adapt
+    m, c, ad = settings.model, settings.conditions, settings.adapt
     meta = {
         "corpus": fs.corpus,
         "corpus_root": str(root),
         "held_out_speakers": sorted({fs.speakers[i] for i in test}),
         "num_train_utterances": len(train),
         "settings": {
-            "num_states": m.num_states,
-            "c2_num_states": m.c2_num_states,
-            "num_iters": t.num_iters,
-            "c2_num_iters": t.c2_num_iters,
-            "c31_iters": ad.c31_iters,
-            "c32_iters": ad.c32_iters,
+            "num_states": c.num_states,
+            "c2_num_states": c.c2_num_states,
+            "num_iters": c.num_iters,
+            "c2_num_iters": c.c2_num_iters,
+            "c31_iters": c.c31_iters,
+            "c32_iters": c.c32_iters,
             "prior_weight": ad.prior_weight,
             "synthesis": m.synthesis,
             "smooth_hz": m.smooth_hz,
@@ -348,73 +340,3 @@ def build_study(
         p.unlink()
     scratch.rmdir()
     return study
-
-
-# ---- command line -----------------------------------------------------------------------
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``hmjax study build``."""
-    parser.add_argument(
-        "--conditions", default="C1,C2,C3-1",
-        help=f"comma-separated, from {','.join(CONDITIONS)} (C1,C2,C3-1)",
-    )  # fmt: skip
-    parser.add_argument("--segments", type=int, default=20, help="segments (20, as the paper)")
-    parser.add_argument("--out", type=Path, required=True, help="study folder to write")
-    parser.add_argument(
-        "--corpus", type=Path, default=None,
-        help="folder corpus with a parallel corpus (default: the SIMULATED demo corpus in "
-        "outputs/data/demo-corpus, generated when missing)",
-    )  # fmt: skip
-    parser.add_argument("--parallel-root", type=Path, default=None, help="its parallel corpus")
-    parser.add_argument(
-        "--minutes", type=float, default=30.0, help="demo corpus minutes, if generated (30)"
-    )
-    parser.add_argument("--num-states", type=int, default=18, help="K of C1/C3 (18)")
-    parser.add_argument("--c2-num-states", type=int, default=16, help="K of C2 (16)")
-    parser.add_argument("--num-iters", type=int, default=4, help="EM iterations (4)")
-    parser.add_argument("--smooth-hz", type=float, default=None, help="low-pass of the motion")
-    parser.add_argument("--test-fraction", type=float, default=0.2, help="held-out share (0.2)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (0)")
-    parser.add_argument("--size", type=int, default=480, help="video size in pixels (480)")
-    parser.add_argument("--overwrite", action="store_true", help="replace a study in --out")
-    parser.add_argument("--quiet", action="store_true", help="no progress output")
-
-
-def run(args: argparse.Namespace) -> int:
-    """Build the study; 2 on bad settings or data."""
-    from hmjax.protocol.conditions import Settings
-    from hmjax.protocol.config import ModelConfig, TrainConfig
-
-    try:
-        settings = Settings(
-            model=ModelConfig(num_states=args.num_states, c2_num_states=args.c2_num_states,
-                              smooth_hz=args.smooth_hz),
-            train=TrainConfig(num_iters=args.num_iters, c2_num_iters=args.num_iters,
-                              seed=args.seed),
-            progress=not args.quiet,
-        )  # fmt: skip
-        tick = time.perf_counter()
-        study = build_study(
-            args.out,
-            args.conditions.split(","),
-            args.segments,
-            corpus_root=args.corpus,
-            parallel_root=args.parallel_root,
-            settings=settings,
-            test_fraction=args.test_fraction,
-            seed=args.seed,
-            size=args.size,
-            demo_minutes=args.minutes,
-            overwrite=args.overwrite,
-            progress=not args.quiet,
-        )
-    except (StudyError, FileNotFoundError, ValueError) as err:
-        print(f"hmjax study build: error: {err}", file=sys.stderr)
-        return 2
-    print(
-        f"study: {len(study.segments)} segments x {len(study.conditions)} conditions in "
-        f"{study.root} ({time.perf_counter() - tick:.0f} s; corpus {study.corpus}); serve it "
-        f"with `hmjax study serve {study.root}`"
-    )
-    return 0

@@ -17,15 +17,15 @@ condition: video file names are random, and the condition of each is recorded on
 from __future__ import annotations
 
 import json
-import os
 import re
 import secrets
 import shutil
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+
+from hmjax.files import atomic_file
 
 __all__ = [
     "MANIFEST",
@@ -112,15 +112,9 @@ def new_video_id() -> str:
 
 
 def _write_json(path: Path, data) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=1)
-            f.write("\n")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with atomic_file(path, "w") as f:
+        json.dump(data, f, indent=1)
+        f.write("\n")
 
 
 def copy_page(site: Path) -> None:

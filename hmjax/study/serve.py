@@ -44,7 +44,6 @@ video in the page, not someone who forges requests; the timestamps are kept for 
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import fcntl
 import json
@@ -70,10 +69,8 @@ __all__ = [
     "ApiError",
     "RatingStore",
     "StudyServer",
-    "add_arguments",
     "make_server",
     "read_assignments",
-    "run",
 ]
 
 HOST = "127.0.0.1"
@@ -637,48 +634,3 @@ def make_server(
         per_rater, seed, max_raters,
     )  # fmt: skip
     return StudyServer(store, port, quiet, timeout)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``hmjax study serve``."""
-    parser.add_argument("study", type=Path, help="study folder written by `hmjax study build`")
-    parser.add_argument("--port", type=int, default=8000, help="port on 127.0.0.1 (8000)")
-    parser.add_argument(
-        "--ratings", type=Path, default=None, help="JSONL file of ratings (STUDY/ratings.jsonl)"
-    )
-    parser.add_argument("--per-rater", type=int, default=10, help="segments per rater (10)")
-    parser.add_argument(
-        "--max-raters", type=int, default=MAX_RATERS,
-        help=f"raters taken at most, earlier runs' included ({MAX_RATERS})",
-    )  # fmt: skip
-    parser.add_argument(
-        "--timeout", type=float, default=TIMEOUT,
-        help=f"seconds before a stalled client is cut off ({TIMEOUT:g})",
-    )  # fmt: skip
-    parser.add_argument("--seed", type=int, default=None, help="seed of assignment and order")
-    parser.add_argument("--quiet", action="store_true", help="no request log")
-
-
-def run(args: argparse.Namespace) -> int:
-    """Serve until interrupted."""
-    try:
-        server = make_server(
-            args.study, args.ratings, args.per_rater, port=args.port, seed=args.seed,
-            quiet=args.quiet, max_raters=args.max_raters, timeout=args.timeout,
-        )  # fmt: skip
-    except (StudyError, OSError) as err:
-        print(f"hmjax study serve: error: {err}", file=sys.stderr)
-        return 2
-    store = server.store
-    print(
-        f"serving {len(store.study.segments)} segments x {len(store.study.conditions)} "
-        f"conditions at {server.url} ({store.per_rater} per rater, at most {store.max_raters} "
-        f"raters); ratings -> {store.ratings}"
-    )
-    try:
-        server.serve_forever()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        server.server_close()
-    return 0

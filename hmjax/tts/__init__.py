@@ -6,18 +6,38 @@ and one (word, start_s, end_s) per written word of the sentence (punctuation dro
 
 Backends: ``"espeak"`` (espeak-ng from the ``espeakng-loader`` wheel, the default),
 ``"festival"`` (Debian packages) and ``"marytts"`` (a running MaryTTS 5.2.1 server; pass
-``base_url=``).
+``base_url=``). Voices by name (``female``, ``male``, ``BACKEND:VOICE``), their folders and
+genders: :mod:`hmjax.tts.voices`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from hmjax.tts._text import TTSError, Word, tokenize
+from hmjax.tts._text import TTSError, Word, check_sentence, tokenize
+from hmjax.tts.voices import (
+    BACKENDS,
+    DEFAULT_VOICES,
+    Voice,
+    resolve_voice,
+    voice_folder,
+    voice_gender,
+)
 
-BACKENDS = ("espeak", "festival", "marytts")
-
-__all__ = ["BACKENDS", "TTSError", "Word", "synthesize", "synthesize_many", "tokenize"]
+__all__ = [
+    "BACKENDS",
+    "DEFAULT_VOICES",
+    "TTSError",
+    "Voice",
+    "Word",
+    "check_sentence",
+    "resolve_voice",
+    "synthesize",
+    "synthesize_many",
+    "tokenize",
+    "voice_folder",
+    "voice_gender",
+]
 
 
 def synthesize(

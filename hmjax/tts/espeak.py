@@ -286,6 +286,19 @@ def synthesize(
     return waveform, rate, check_words(plain, words, duration, "espeak")
 
 
+def reset_seeds(seed: int = 1) -> None:
+    """Load the engine and reset its random seeds (espeak-ng's and the C library's ``rand``).
+
+    A fresh process that does this before its first sentence speaks it the same way every
+    time (:mod:`hmjax.tts.pristine`).
+    """
+    _ENGINE._load()
+    lib = _ENGINE.lib
+    if hasattr(lib, "espeak_ng_SetRandSeed"):
+        lib.espeak_ng_SetRandSeed(ctypes.c_long(seed))
+    ctypes.CDLL(None).srand(seed)
+
+
 def phonemes(word: str, voice: str = "en-us") -> list[str]:
     """espeak's phoneme mnemonics for one word (stress marks kept), pauses removed."""
     check_sentence(word)

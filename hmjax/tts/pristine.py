@@ -10,7 +10,6 @@ sentence and writes back a JSON header and raw little-endian float32 samples (no
 
 from __future__ import annotations
 
-import ctypes
 import json
 import subprocess
 import sys
@@ -54,11 +53,7 @@ def _serve_one() -> None:
     from hmjax.tts import espeak
 
     request = json.loads(sys.stdin.buffer.read())
-    espeak._ENGINE._load()
-    lib = espeak._ENGINE.lib
-    if hasattr(lib, "espeak_ng_SetRandSeed"):
-        lib.espeak_ng_SetRandSeed(ctypes.c_long(1))
-    ctypes.CDLL(None).srand(1)
+    espeak.reset_seeds(1)
     try:
         wave, sr, words = espeak.synthesize(
             request["text"], request["voice"], ssml=True, **request["options"]

@@ -1,31 +1,50 @@
 """Voice names for people: ``female`` / ``male`` or ``BACKEND:VOICE``, resolved to a backend.
 
 ``female`` is espeak-ng's ``en-us+f3`` and ``male`` its ``en-us``: the two voices of the
-default parallel corpus (:data:`hmjax.parallel.builder.DEFAULT_VOICES`). Any backend voice
+default parallel corpus (:data:`DEFAULT_VOICES`). Any backend voice
 can be named explicitly, e.g. ``espeak:en-us+f3``, ``festival:slt`` (female HTS),
 ``festival:kal`` (male diphone), ``marytts:cmu-slt-hsmm`` (needs a running MaryTTS
 server). ``BACKEND:female`` / ``BACKEND:male`` pick that backend's voice of that gender.
+
+A voice's parallel-corpus folder (:func:`voice_folder`, also its normalisation group) and
+its gender (:func:`voice_gender`) are worked out here, for the corpus builder and for
+whoever speaks with a voice.
 """
 
 from __future__ import annotations
 
+import re
 from typing import NamedTuple
 
+from hmjax.formats.names import safe_name
 from hmjax.tts._text import TTSError
 
-__all__ = ["ALIASES", "EXAMPLES", "Voice", "resolve_voice"]
+__all__ = [
+    "ALIASES",
+    "BACKENDS",
+    "DEFAULT_VOICES",
+    "EXAMPLES",
+    "Voice",
+    "resolve_voice",
+    "voice_folder",
+    "voice_gender",
+]
 
+#: The TTS engines, by the names :func:`hmjax.tts.synthesize` takes.
 BACKENDS = ("espeak", "festival", "marytts")
+
+#: espeak-ng voices of the default parallel corpus: one male, one female.
+DEFAULT_VOICES = ("en-us", "en-us+f3")
 
 #: Short names and what they mean.
 ALIASES: dict[str, tuple[str, str]] = {
-    "female": ("espeak", "en-us+f3"),
-    "male": ("espeak", "en-us"),
+    "female": ("espeak", DEFAULT_VOICES[1]),
+    "male": ("espeak", DEFAULT_VOICES[0]),
 }
 #: ``BACKEND:female`` / ``BACKEND:male``.
 _GENDERED = {
-    ("espeak", "female"): "en-us+f3",
-    ("espeak", "male"): "en-us",
+    ("espeak", "female"): DEFAULT_VOICES[1],
+    ("espeak", "male"): DEFAULT_VOICES[0],
     ("festival", "female"): "cmu_us_slt_arctic_hts",
     ("festival", "male"): "kal_diphone",
     ("marytts", "female"): "cmu-slt-hsmm",
@@ -54,16 +73,23 @@ class Voice(NamedTuple):
     @property
     def folder(self) -> str:
         """The parallel corpus folder of this voice (also its normalisation group)."""
-        from hmjax.parallel.builder import voice_folder
-
         return voice_folder(self.backend, self.name)
 
     @property
     def gender(self) -> str:
-        """``"F"`` or ``"M"`` (:func:`hmjax.parallel.builder.voice_gender`)."""
-        from hmjax.parallel.builder import voice_gender
-
+        """``"F"`` or ``"M"`` (:func:`voice_gender`)."""
         return voice_gender(self.backend, self.name)
+
+
+def voice_folder(backend: str, voice: str) -> str:
+    """Folder name of a voice, e.g. ``espeak-en-us+f3``."""
+    return safe_name(f"{backend}-{voice}")
+
+
+def voice_gender(backend: str, voice: str) -> str:
+    """``"F"`` or ``"M"`` for the voices hmjax knows (espeak ``+fN`` variants are female)."""
+    female = re.search(r"\+f\d$", voice) or voice in ("female", "slt", "cmu_us_slt_arctic_hts")
+    return "F" if female or backend == "marytts" else "M"
 
 
 def resolve_voice(name: str) -> Voice:

@@ -43,7 +43,7 @@ happy 1.3, angry 1.6, sad 0.6) and $g$ the speaker's gains (:class:`HeadStyle`).
 
 Nothing else of the speech is used: no hidden emphasis or phrase labels. The demo summary
 reports the resulting per-utterance std (a few degrees) and peak speeds, and the coupling
-that CCA recovers (:mod:`hmjax.corpus.coupling`).
+that CCA recovers (:mod:`hmjax.simulated.coupling`).
 """
 
 from __future__ import annotations

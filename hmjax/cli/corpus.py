@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from hmjax.corpus.load import LAYOUTS, load_corpus
+
 __all__ = ["add_arguments", "run"]
 
 
@@ -14,7 +16,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("root", type=Path, help="corpus directory")
     parser.add_argument(
         "--layout",
-        choices=("auto", "folder", "iemocap"),
+        choices=("auto", *LAYOUTS),
         default="auto",
         help="corpus layout (auto: iemocap when ROOT holds SessionN directories)",
     )
@@ -36,31 +38,25 @@ def run(args: argparse.Namespace) -> int:
     option value, or a manifest that cannot be written; bad files in the corpus are never
     fatal (they are listed as excluded).
     """
-    from hmjax.corpus.folder import load_folder
-    from hmjax.corpus.iemocap import load_iemocap
-
     root: Path = args.root
     if not root.is_dir():
         print(f"hmjax corpus info: {root}: no such directory", file=sys.stderr)
         return 2
-    layout = args.layout
-    if layout == "auto":
-        layout = "iemocap" if any(root.glob("Session[0-9]*")) else "folder"
-    common = dict(
-        max_gap_s=args.max_gap_s,
-        max_length_mismatch_s=args.max_length_mismatch_s,
-        num_workers=args.num_workers,
-        keep_head=False,
-    )
     try:
-        if layout == "iemocap":
-            corpus = load_iemocap(root, args.sessions, exclude=args.exclude, **common)
-        else:
-            corpus = load_folder(root, **common)
+        corpus = load_corpus(
+            root,
+            args.layout,
+            sessions=args.sessions,
+            exclude=args.exclude,
+            max_gap_s=args.max_gap_s,
+            max_length_mismatch_s=args.max_length_mismatch_s,
+            num_workers=args.num_workers,
+            keep_head=False,
+        )
     except (FileNotFoundError, ValueError) as err:
         print(f"hmjax corpus info: {err}", file=sys.stderr)
         return 2
-    print(f"{root} ({layout} layout)")
+    print(f"{root} ({corpus.layout} layout)")
     print(corpus.summary(max_lines=args.max_lines))
     if args.manifest is not None:
         try:

@@ -3,6 +3,13 @@
 Short, smooth turns inflate CCA (few effective samples), so every number is reported with
 the same statistic on mismatched pairs: the head motion of one utterance against the
 speech of another, both cropped to the shorter length.
+
+The statistic is :func:`hmjax.metrics.ridge_cca`, a ridge-regularised CCA (a ridge of
+``ridge`` times each block's mean variance), not :func:`hmjax.metrics.first_cca`: the demo
+measures raw, unnormalised prosody, whose six columns differ in scale by up to three
+orders of magnitude, so the ridge matters (on the natural speech of a 1-minute corpus,
+turn-level 0.777 against 0.791 unregularised). The coupling numbers in the manifest and
+the README are this statistic's.
 """
 
 from __future__ import annotations
@@ -12,43 +19,12 @@ from typing import NamedTuple
 
 import numpy as np
 
+from hmjax.metrics import ridge_cca
+
 __all__ = ["CouplingStats", "first_canonical_correlation", "turn_coupling"]
 
-
-def _whiten(x: np.ndarray, ridge: float) -> np.ndarray:
-    """Orthonormal basis of the centred, ridge-regularised column space of ``x``."""
-    x = x - x.mean(axis=0)
-    n, d = x.shape
-    scale = np.linalg.norm(x) ** 2 / max(n * d, 1)
-    # Ridge: append sqrt(ridge * mean variance * n) * I rows, i.e. C + ridge * s * I.
-    aug = np.vstack([x, np.sqrt(ridge * scale * n) * np.eye(d)])
-    _, r = np.linalg.qr(aug)
-    # The whitened data X R^-1 has X^T X + lambda I = R^T R.
-    return np.linalg.solve(r.T, x.T).T
-
-
-def first_canonical_correlation(x: np.ndarray, y: np.ndarray, ridge: float = 1e-6) -> float:
-    """First canonical correlation of paired rows of ``x`` (n, p) and ``y`` (n, q).
-
-    Both blocks are centred and whitened by QR with a small ridge (``ridge`` times the mean
-    variance added to each covariance diagonal); the first canonical correlation is then the
-    largest singular value of $W_x^\\top W_y$ (Hotelling 1936).
-
-    Raises:
-        ValueError: different numbers of rows or fewer than 2 rows.
-    """
-    x = np.asarray(x, float)
-    y = np.asarray(y, float)
-    if x.ndim == 1:
-        x = x[:, None]
-    if y.ndim == 1:
-        y = y[:, None]
-    if x.shape[0] != y.shape[0]:
-        raise ValueError(f"x and y need the same number of rows, got {x.shape} and {y.shape}")
-    if x.shape[0] < 2:
-        raise ValueError(f"need at least 2 rows, got {x.shape[0]}")
-    wx, wy = _whiten(x, ridge), _whiten(y, ridge)
-    return float(np.clip(np.linalg.svd(wx.T @ wy, compute_uv=False)[0], 0.0, 1.0))
+#: The former name of :func:`hmjax.metrics.ridge_cca`.
+first_canonical_correlation = ridge_cca
 
 
 class CouplingStats(NamedTuple):
@@ -107,14 +83,12 @@ def turn_coupling(
         longer = np.flatnonzero((lengths >= lengths[i]) & (np.arange(n) != i))
         pool = longer if longer.size else np.flatnonzero(np.arange(n) != i)
         partner[i] = pool[rng.integers(pool.size)]
-    matched = np.array(
-        [first_canonical_correlation(s, h, ridge) for s, h in zip(speech, head, strict=True)]
-    )
+    matched = np.array([ridge_cca(s, h, ridge) for s, h in zip(speech, head, strict=True)])
     mismatched = np.empty(n)
     for i in range(n):
         s = speech[partner[i]]
         m = min(len(s), len(head[i]))
-        mismatched[i] = first_canonical_correlation(s[:m], head[i][:m], ridge)
+        mismatched[i] = ridge_cca(s[:m], head[i][:m], ridge)
 
     def sem(v: np.ndarray) -> float:
         return float(np.std(v, ddof=1) / np.sqrt(v.size))

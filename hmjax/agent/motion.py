@@ -1,0 +1,62 @@
+"""From the spoken waveform to head angles: the model's features, synthesis, the ``.npz`` file.
+
+The features are those the model was trained on: the Praat prosody of Sec. 3.2
+(:func:`hmjax.features.prosody`) of the speech with its digital silences filled by a
+-60 dBFS noise floor (as the parallel corpus does, so pauses look like the training data),
+normalised with the voice's statistics stored in the model file (Sec. 4.1).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from hmjax.agent.model import SpeakModel
+from hmjax.agent.options import FPS
+from hmjax.files import atomic_file
+from hmjax.tts.voices import voice_gender
+
+__all__ = ["feature_key", "head_motion", "save_motion", "speech_features"]
+
+
+def speech_features(waveform, sample_rate: int, model: SpeakModel) -> np.ndarray:
+    """``(T, 6)`` normalised prosody of ``waveform`` for ``model``."""
+    from hmjax.features import FeatureConfig, SpeechNormaliser, prosody
+    from hmjax.parallel.silence import fill_silence
+
+    meta = model.metadata
+    config = FeatureConfig.from_dict(meta.get("features") or {})
+    backend, _, name = model.voice.partition(":")
+    options = config.prosody_options(meta["voice_group"], voice_gender(backend, name))
+    filled = fill_silence(np.asarray(waveform, np.float32), sample_rate, seed=0)
+    speech = prosody(filled, sample_rate, None, config.fps, **options)["speech"]
+    normaliser = SpeechNormaliser.from_dict(meta["normalization"])
+    return normaliser.apply(speech, meta["voice_group"])
+
+
+def feature_key(model: SpeakModel) -> str:
+    """Models with the same key share features (same options and normalisation)."""
+    meta = model.metadata
+    return json.dumps([meta.get("features"), meta["normalization"]], sort_keys=True)
+
+
+def head_motion(model: SpeakModel, speech: np.ndarray, smooth_hz: float | None) -> np.ndarray:
+    """``(T, 3)`` angles from ``speech`` with the model's synthesis method (MMSE by default;
+    ``sample`` draws with ``jax.random.key(0)``), low-passed at ``smooth_hz``."""
+    import jax
+
+    from hmjax.synthesis import synthesize
+
+    method = (model.metadata.get("synthesis") or {}).get("method", "mmse")
+    key = jax.random.key(0) if method == "sample" else None
+    return synthesize(model.params, [speech], method, key, smooth_hz=smooth_hz)[0]
+
+
+def save_motion(path: Path, angles: np.ndarray, metadata: dict) -> Path:
+    """Write ``angles`` (float32, degrees), ``fps`` and ``metadata`` (JSON) as ``.npz``."""
+    with atomic_file(path) as f:
+        angles = np.asarray(angles, np.float32)
+        np.savez(f, angles=angles, fps=np.float64(FPS), metadata=np.array(json.dumps(metadata)))
+    return path

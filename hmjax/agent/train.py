@@ -1,0 +1,118 @@
+"""Train the default models of ``hmjax speak`` for one TTS voice on the SIMULATED corpus.
+
+Recipe (Sec. 4-5 of Sadoughi & Busso 2016, at demo scale): generate the SIMULATED demo
+corpus (:func:`hmjax.simulated.generate_demo_corpus`, ``minutes`` of audio), build its
+time-aligned parallel corpus for the voice (:func:`hmjax.parallel.builder.build_parallel_corpus`),
+normalise as the protocol does (per-speaker natural normalisation, Sec. 3.2; per-voice
+synthetic normalisation matched to the neutral natural sentences, Sec. 4.1; fitted on the
+whole corpus, since nothing is held out), then train with the paper's settings
+(:mod:`hmjax.protocol.config` defaults):
+
+- ``C1``: M1, the jDBN trained on natural speech (K = 18, 4 EM iterations), applied to
+  TTS speech;
+- ``C2``: a jDBN trained on the voice's aligned synthetic speech (K = 16, 4 iterations);
+- ``C3-1``: M1 MAP-adapted on the parallel corpus, means only, 4 iterations (the default of
+  ``hmjax speak``);
+- ``C3-2``: the same adapting means and covariances, 2 iterations.
+
+Each is one :func:`hmjax.save` model file whose metadata carries what applying it to new
+speech needs (:func:`hmjax.agent.model.speak_metadata`).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from hmjax.agent.cache import CONDITIONS, DEFAULT_MINUTES, RECIPE_VERSION, corpus_path, model_path
+from hmjax.agent.model import speak_metadata
+from hmjax.tts.voices import Voice
+
+__all__ = ["train_voice_models"]
+
+
+def _complete(manifest: Path) -> bool:
+    try:
+        return bool(json.loads(manifest.read_text()).get("complete"))
+    except (OSError, ValueError):
+        return False
+
+
+def _corpus(voice: Voice, corpus_dir: Path, minutes: float, seed: int, progress: bool):
+    """The SIMULATED corpus at ``corpus_dir`` (generated unless complete) with the voice's
+    parallel corpus; its protocol feature set."""
+    from hmjax.corpus.folder import load_folder
+    from hmjax.parallel.builder import build_parallel_corpus
+    from hmjax.protocol import load_feature_set
+    from hmjax.simulated import MANIFEST, generate_demo_corpus
+
+    if not _complete(corpus_dir / MANIFEST):
+        espeak = (voice.name,) if voice.backend == "espeak" else ()
+        generate_demo_corpus(
+            corpus_dir, minutes, seed, overwrite=True, parallel_voices=espeak, progress=progress
+        )
+    corpus = load_folder(corpus_dir, progress=progress, keep_head=False)
+    # Reuses every utterance already built (e.g. by the demo generator above).
+    build_parallel_corpus(
+        corpus,
+        corpus_dir / "parallel",
+        voices=[voice.name],
+        backend=voice.backend,
+        progress=progress,
+    )
+    return load_feature_set(
+        corpus_dir, corpus_dir / "parallel", voices=[voice.folder], progress=progress
+    )
+
+
+def train_voice_models(
+    voice: Voice,
+    root: str | Path,
+    *,
+    minutes: float = DEFAULT_MINUTES,
+    seed: int = 0,
+    progress: bool = True,
+) -> dict[str, Path]:
+    """Run the recipe of the module docstring for ``voice``; returns condition -> model file."""
+    import jax
+
+    from hmjax.devices import lanes_mesh
+    from hmjax.features import FeatureConfig, SpeechNormaliser
+    from hmjax.io import save
+    from hmjax.protocol import prepare_fold
+    from hmjax.protocol.conditions import Settings, train_conditions
+
+    root = Path(root)
+    fs = _corpus(voice, corpus_path(minutes, seed, root), minutes, seed, progress)
+    # The protocol's normalisation and training, with the whole corpus as training part.
+    fd = prepare_fold(fs, np.arange(len(fs)), [], mesh=lanes_mesh())  # hmjax --host-devices N
+    synthetic = SpeechNormaliser.from_dict(fd.normalisers["synthetic"])
+    settings = Settings(progress=progress)
+    trained = train_conditions(fd, CONDITIONS, settings, jax.random.key(seed))
+    provenance = {
+        "corpus": "simulated",
+        "corpus_minutes": float(minutes),
+        "corpus_seed": int(seed),
+        "corpus_frames": int(sum(len(x) for x in fd.natural.train.speech)),
+        "parallel_frames": int(sum(len(x) for x in fd.synthetic.train.speech)),
+        "recipe_version": RECIPE_VERSION,
+    }
+    out = {}
+    for condition, model in trained.items():
+        training = {"num_states": model.num_states, "em_iterations": model.num_iters}
+        if condition.startswith("C3"):
+            training = {
+                "num_states": model.num_states,
+                "em_iterations": settings.conditions.choices()["M1"].num_iters,  # the prior
+                "map_iterations": model.num_iters,
+                "map_update_covs": condition == "C3-2",
+                "map_prior_weight": settings.adapt.prior_weight,
+            }
+        meta = speak_metadata(
+            voice, condition, synthetic, FeatureConfig(), {**provenance, "training": training}
+        )
+        path = model_path(voice, condition, minutes, seed, root)
+        out[condition] = save(path, jax.tree.map(np.asarray, model.params), meta)
+    return out

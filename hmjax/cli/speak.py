@@ -1,0 +1,150 @@
+"""``hmjax speak "TEXT" --out DIR``: speech, head motion (npz + BVH) and a head video.
+
+Options are parsed here; the work is :func:`hmjax.agent.speak`. SIGTERM is turned into an
+exception in the main thread, so the staged output is removed before the process exits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from hmjax.agent import CONDITIONS, DEFAULT_MINUTES, SpeakError, speak
+from hmjax.tts.voices import EXAMPLES
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``hmjax speak``."""
+    parser.description = (
+        "Speak TEXT with a TTS voice and write speech.wav, head motion (head.npz, head.bvh) "
+        "and video.mp4. Without --model, uses a model adapted to that voice (C3-1), trained "
+        "once on the SIMULATED corpus and cached in $HMJAX_CACHE_DIR, $XDG_CACHE_HOME/hmjax "
+        "or ~/.cache/hmjax."
+    )
+    parser.add_argument("text", help="the sentence to speak")
+    parser.add_argument(
+        "--voice",
+        default=None,
+        help="female (espeak:en-us+f3, the default), male (espeak:en-us), or BACKEND:VOICE: "
+        + ", ".join(EXAMPLES)
+        + " (festival needs the Debian packages, marytts a running server)",
+    )
+    parser.add_argument(
+        "--model",
+        action="append",
+        default=[],
+        metavar="PATH",
+        help="model file (hmjax.save with speak metadata); repeat for side-by-side panels",
+    )
+    parser.add_argument(
+        "--condition",
+        action="append",
+        default=None,
+        choices=CONDITIONS,
+        help="default model(s) to use without --model (C3-1); repeat for side by side",
+    )
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--separate", action="store_true", help="one video per condition")
+    parser.add_argument("--no-video", action="store_true", help="skip the mp4")
+    parser.add_argument("--size", type=int, default=480, help="video panel size in pixels (480)")
+    parser.add_argument("--fps", type=float, default=30.0, help="video frame rate (30)")
+    parser.add_argument(
+        "--smooth-hz",
+        type=float,
+        default=4.0,
+        help="low-pass cutoff of the synthesized motion in Hz (4; 0: none)",
+    )
+    parser.add_argument(
+        "--minutes",
+        type=float,
+        default=None,
+        help=f"simulated corpus minutes of a default model ({DEFAULT_MINUTES:g})",
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+class _Terminated(SystemExit):
+    """SIGTERM, raised in the main thread so that every ``finally`` (the staging folder's
+    removal, a temporary file's) runs before the process exits."""
+
+
+@contextmanager
+def _exit_on_sigterm() -> Iterator[list[int]]:
+    """Turn SIGTERM into :class:`_Terminated`; yields the list of signals received.
+
+    Python ignores an exception raised where it cannot propagate (a garbage-collection
+    callback, a ``__del__``), so a signal can arrive and the run still finish: the list
+    tells the caller to undo it.
+    """
+    received: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield received  # signal handlers can only be set in the main thread
+        return
+
+    def handler(signum, frame):
+        received.append(signum)
+        raise _Terminated(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield received
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _remove(files: list[Path], out: Path) -> None:
+    """Delete ``files`` and the folders under ``out`` that they leave empty."""
+    out = out.resolve()
+    for path in (Path(f).resolve() for f in files):
+        path.unlink(missing_ok=True)
+        parent = path.parent
+        while parent != out and out in parent.parents and not any(parent.iterdir()):
+            parent.rmdir()
+            parent = parent.parent
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``hmjax speak``; 0 on success, 2 on bad input or a missing tool, 143 on SIGTERM
+    (nothing of the run left in the output folder)."""
+    from hmjax.render import RenderError  # imports the renderer: not for --help
+
+    try:
+        with _exit_on_sigterm() as received:
+            result = speak(
+                args.text,
+                args.out,
+                voice=args.voice,
+                models=args.model,
+                conditions=args.condition,
+                separate=args.separate,
+                video=not args.no_video,
+                size=args.size,
+                video_fps=args.fps,
+                smooth_hz=args.smooth_hz,
+                minutes=args.minutes,
+                progress=not args.quiet,
+            )
+    except (SpeakError, RenderError) as err:
+        print(f"hmjax speak: error: {err}", file=sys.stderr)
+        return 2
+    except _Terminated as stop:
+        print("hmjax speak: terminated by SIGTERM", file=sys.stderr)
+        return stop.code
+    files = [result.wav, *result.motion.values(), *result.bvh.values(), *result.video.values()]
+    if received:  # the signal's exception was swallowed (see _exit_on_sigterm): undo the run
+        _remove(files, Path(args.out))
+        print("hmjax speak: terminated by SIGTERM", file=sys.stderr)
+        return 128 + received[0]
+    print(f"hmjax speak: {result.voice}, {', '.join(result.models)}: wrote")
+    for path in files:
+        print(f"  {path}")
+    timing = ", ".join(f"{k} {v:.1f} s" for k, v in result.seconds.items())
+    print(f"  ({timing})")
+    return 0
