@@ -22,7 +22,7 @@ from hmjax.simulated import (
     generate_utterance,
     plan,
 )
-from hmjax.simulated.coupling import first_canonical_correlation, turn_coupling
+from hmjax.simulated.coupling import turn_coupling
 from hmjax.simulated.headmodel import HeadStyle, simulate_head
 from hmjax.tts import synthesize, tokenize
 
@@ -52,33 +52,6 @@ def tiny(tmp_path_factory):
 
 
 # ---- CCA helper -----------------------------------------------------------------------
-
-
-@pytest.mark.parametrize("n,p,q,coupling", [(400, 6, 3, 0.8), (300, 2, 2, 0.3), (500, 4, 1, 1.5)])
-def test_first_canonical_correlation_matches_sklearn(rng, n, p, q, coupling):
-    from sklearn.cross_decomposition import CCA
-
-    x = rng.standard_normal((n, p)) @ rng.standard_normal((p, p))
-    y = coupling * x[:, :q] @ rng.standard_normal((q, q)) + rng.standard_normal((n, q))
-    ours = first_canonical_correlation(x, y)
-    cca = CCA(n_components=1, scale=True, max_iter=5000, tol=1e-12).fit(x, y)
-    u, v = cca.transform(x, y)
-    reference = abs(np.corrcoef(u[:, 0], v[:, 0])[0, 1])
-    assert ours == pytest.approx(reference, abs=2e-4)
-
-
-def test_first_canonical_correlation_invariances_and_errors(rng):
-    x = rng.standard_normal((200, 3))
-    y = x[:, :1] + 0.5 * rng.standard_normal((200, 1))
-    r = first_canonical_correlation(x, y)
-    # affine maps of either block leave canonical correlations unchanged
-    a = rng.standard_normal((3, 3)) + 3 * np.eye(3)
-    assert first_canonical_correlation(x @ a + 7.0, -2 * y + 1) == pytest.approx(r, abs=1e-6)
-    assert first_canonical_correlation(x, x[:, 1] * 2 + 1) == pytest.approx(1.0, abs=1e-5)
-    with pytest.raises(ValueError, match="same number of rows"):
-        first_canonical_correlation(x, y[:-1])
-    with pytest.raises(ValueError, match="at least 2 rows"):
-        first_canonical_correlation(x[:1], y[:1])
 
 
 def test_turn_coupling_separates_coupled_from_independent(rng):

@@ -116,6 +116,19 @@ def test_bvh_any_channel_order(tmp_path, order):
     np.testing.assert_allclose(head.angles, pitch_yaw_roll(r), atol=1e-6)
 
 
+@pytest.mark.parametrize("option", [{"max_gap_s": -1.0}, {"fps": 0}, {"fps": "fast"}])
+def test_bvh_bad_option_is_the_callers_error_not_a_bad_file(tmp_path, option):
+    """A corpus build excludes bad files and goes on: a bad option must not look like one
+    (it would exclude every utterance instead of failing once)."""
+    data = np.concatenate([np.zeros((24, 6)), np.ones((24, 3))], axis=1)
+    channels = ["Zrotation", "Xrotation", "Yrotation"]
+    path = write_bvh(tmp_path / "a.bvh", {"Head": channels}, data, frame_time=1 / 120)
+    with pytest.raises(ValueError, match=next(iter(option))) as info:
+        read_bvh(path, **option)
+    assert not isinstance(info.value, BadInputError)
+    assert read_bvh(path).angles.shape == (24, 3)  # the file itself is fine
+
+
 def test_bvh_single_axis_chain_and_resampling(tmp_path):
     n = 30
     t = np.arange(n) / 30.0

@@ -12,6 +12,7 @@ from hmjax.metrics import (
     kld_gaussian,
     kld_knn,
     mismatched_pairs,
+    ridge_cca,
     turn_cca,
 )
 
@@ -163,3 +164,31 @@ def test_cca_against_a_reference_equals_the_list_metrics(rng):
     np.testing.assert_allclose(ref.cov, np.cov(np.concatenate(ys).T))
     with pytest.raises(ValueError, match="equal lengths"):
         cca_against([x[:-1] for x in xs], ref)
+
+
+# --- the ridged CCA of the simulated corpus's coupling check
+
+
+@pytest.mark.parametrize("n,p,q,coupling", [(400, 6, 3, 0.8), (300, 2, 2, 0.3), (500, 4, 1, 1.5)])
+def test_first_canonical_correlation_matches_sklearn(rng, n, p, q, coupling):
+    x = rng.standard_normal((n, p)) @ rng.standard_normal((p, p))
+    y = coupling * x[:, :q] @ rng.standard_normal((q, q)) + rng.standard_normal((n, q))
+    ours = ridge_cca(x, y)
+    cca = CCA(n_components=1, scale=True, max_iter=5000, tol=1e-12).fit(x, y)
+    u, v = cca.transform(x, y)
+    reference = abs(np.corrcoef(u[:, 0], v[:, 0])[0, 1])
+    assert ours == pytest.approx(reference, abs=2e-4)
+
+
+def test_first_canonical_correlation_invariances_and_errors(rng):
+    x = rng.standard_normal((200, 3))
+    y = x[:, :1] + 0.5 * rng.standard_normal((200, 1))
+    r = ridge_cca(x, y)
+    # affine maps of either block leave canonical correlations unchanged
+    a = rng.standard_normal((3, 3)) + 3 * np.eye(3)
+    assert ridge_cca(x @ a + 7.0, -2 * y + 1) == pytest.approx(r, abs=1e-6)
+    assert ridge_cca(x, x[:, 1] * 2 + 1) == pytest.approx(1.0, abs=1e-5)
+    with pytest.raises(ValueError, match="same number of rows"):
+        ridge_cca(x, y[:-1])
+    with pytest.raises(ValueError, match="at least 2 rows"):
+        ridge_cca(x[:1], y[:1])

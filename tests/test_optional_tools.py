@@ -43,4 +43,8 @@ def test_engine_reasons_name_the_tool_and_how_to_install_it(no_tools, monkeypatc
 
 
 def test_nothing_missing_is_no_skip():
-    assert missing(None) is None
+    try:
+        result = missing(None)
+    except pytest.skip.Exception:  # a skip would hide itself as this test's outcome
+        pytest.fail("missing(None) skipped although nothing is missing")
+    assert result is None

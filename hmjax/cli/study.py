@@ -14,8 +14,6 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
 
-from hmjax.study.analyze import StudyDataError, read_ratings, write_report
-from hmjax.study.analyze import analyze as analyze_ratings
 from hmjax.study.build import CONDITIONS, build_study
 from hmjax.study.layout import StudyError
 from hmjax.study.serve import MAX_RATERS, TIMEOUT, make_server
@@ -173,6 +171,10 @@ def _add_analyze_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _run_analyze(args: argparse.Namespace) -> int:
     """Analyse and print the markdown summary; 2 on unusable input."""
+    # pandas and scipy: only for this subcommand, not for build or serve.
+    from hmjax.study.analyze import StudyDataError, read_ratings, write_report
+    from hmjax.study.analyze import analyze as analyze_ratings
+
     try:
         analysis = analyze_ratings(read_ratings(args.ratings), args.correction)
     except StudyDataError as err:

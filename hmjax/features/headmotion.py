@@ -117,8 +117,10 @@ def read_bvh(path: str | Path, **options) -> HeadMotion:
     Raises:
         BadInputError: what :func:`hmjax.formats.bvh.read_bvh` refuses, a header it cannot
             compute with, or an implausible rotation.
+        ValueError: an option it cannot use (``fps``, ``max_gap_s``), before the file is read.
     """
-    try:
+    bvh.check_read_options(**{k: v for k, v in options.items() if k != "joint"})
+    try:  # below, only the file's content can fail
         head = bvh.read_bvh(path, **options)
     except BadInputError:
         raise

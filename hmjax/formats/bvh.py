@@ -45,6 +45,7 @@ from hmjax.files import atomic_file
 from hmjax.formats.motion import (
     DEFAULT_MAX_GAP_S,
     HEAD_FPS,
+    MAX_ABS_ANGLE_DEG,
     HeadMotion,
     check_angles,
     fill_gaps,
@@ -162,6 +163,15 @@ def write_bvh(
     return path
 
 
+def check_read_options(*, fps: float = HEAD_FPS, max_gap_s: float = DEFAULT_MAX_GAP_S) -> None:
+    """Raise ``ValueError`` for :func:`read_bvh` options it cannot use (a caller's mistake,
+    not a bad file: checked before any file is read)."""
+    if not isinstance(fps, int | float | np.number) or not np.isfinite(fps) or fps <= 0:
+        raise ValueError(f"fps must be a positive number, got {fps!r}")
+    if not isinstance(max_gap_s, int | float | np.number) or not max_gap_s >= 0:
+        raise ValueError(f"max_gap_s must be >= 0 seconds, got {max_gap_s!r}")
+
+
 def read_bvh(
     path: str | Path,
     *,
@@ -183,6 +193,7 @@ def read_bvh(
             the header declares), or the named joint absent / without 3 rotation channels;
             the message names the file.
     """
+    check_read_options(fps=fps, max_gap_s=max_gap_s)
     path = Path(path)
     if not path.is_file():
         raise BadInputError(path, "missing file")
@@ -234,7 +245,7 @@ def read_bvh(
 
 _BVH_TOKEN = re.compile(r"\S+")
 MIN_FRAME_TIME_S, MAX_FRAME_TIME_S = 1e-4, 1.0
-MAX_CHANNEL_DEG = 360.0  # a rotation channel beyond a full turn is corrupt, not a pose
+MAX_CHANNEL_DEG = MAX_ABS_ANGLE_DEG  # a rotation channel beyond a full turn is corrupt
 
 
 def _bvh_channels(text: str, path: Path) -> tuple[dict[str, list[str]], int]:

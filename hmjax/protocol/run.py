@@ -343,18 +343,12 @@ def _todo(job: Job, stage: str, units: Mapping[Any, str], chash: str) -> list:
     return todo
 
 
-def job_mesh():
-    """The devices a job's folds are packed and trained on: every local device, as
-    :func:`~hmjax.protocol.runtime.setup_jax` set them up (``None`` for one)."""
-    from hmjax.devices import lanes_mesh
-
-    return lanes_mesh()
-
-
 def run_grid(job: Job, fs: FeatureSet, states, *, fold: int | None = None) -> None:
     """The validation grid (or, with ``fold``, the grid on CV fold ``fold``); one part per
     K in ``states``. Failed units go to ``job.failures``."""
     import jax
+
+    from hmjax.devices import lanes_mesh
 
     start = time.perf_counter()
     if fold is None:
@@ -366,7 +360,7 @@ def run_grid(job: Job, fs: FeatureSet, states, *, fold: int | None = None) -> No
         train = np.concatenate([f for i, f in enumerate(folds) if i != fold])
         split, fold_label = "test", fold
     conditions = job.eval.grid_conditions
-    fd = pack_fold(prepare_fold(fs, train, test, mesh=job_mesh()), conditions)
+    fd = pack_fold(prepare_fold(fs, train, test, mesh=lanes_mesh()), conditions)
     tests = scored_parts(fd, conditions, job.settings)  # shared by every state count
     job.timed("grid: normalise", start)
     chash = job.config_hash(drop=(SWEEP_KEY,))
@@ -413,6 +407,8 @@ def run_cv(job: Job, fs: FeatureSet, wanted, choices=None) -> dict:
     example trajectories (failed units go to ``job.failures``)."""
     import jax
 
+    from hmjax.devices import lanes_mesh
+
     folds = make_folds(fs, job.eval.num_folds)
     chash = job.config_hash()
     examples = {}
@@ -422,7 +418,7 @@ def run_cv(job: Job, fs: FeatureSet, wanted, choices=None) -> dict:
         def unit(f=f, name=name):
             tick = time.perf_counter()
             train = np.concatenate([x for i, x in enumerate(folds) if i != f])
-            fd = prepare_fold(fs, train, folds[f], mesh=job_mesh())
+            fd = prepare_fold(fs, train, folds[f], mesh=lanes_mesh())
             job.timed("cv: normalise", tick)
             tick = time.perf_counter()
             rows, ex = table1_rows(fd, f, job.settings, jax.random.key(job.train.seed + f), choices)

@@ -21,10 +21,7 @@ import numpy as np
 
 from hmjax.metrics import ridge_cca
 
-__all__ = ["CouplingStats", "first_canonical_correlation", "turn_coupling"]
-
-#: The former name of :func:`hmjax.metrics.ridge_cca`.
-first_canonical_correlation = ridge_cca
+__all__ = ["CouplingStats", "turn_coupling"]
 
 
 class CouplingStats(NamedTuple):

@@ -22,6 +22,7 @@ from hmjax.corpus.folder import load_folder
 from hmjax.corpus.records import Corpus
 from hmjax.features.extract import extract_corpus
 from hmjax.features.workers import parallel_map
+from hmjax.formats.speakers_csv import write_speakers
 from hmjax.parallel.builder import ParallelCorpus, build_parallel_corpus
 from hmjax.simulated.coupling import CouplingStats, turn_coupling
 from hmjax.simulated.folder import (
@@ -182,11 +183,10 @@ def _generate_utterances(out: Path, minutes: float, seed: int, num_workers, prog
 
 def _write_speakers(out: Path, rows: list[dict]) -> None:
     by_id = {s.speaker: s for s in SPEAKERS}
-    lines = ["name,speaker,session,gender,emotion"]
-    for r in rows:
-        s = by_id[r["speaker"]]
-        lines.append(f"{r['id']},{s.speaker},{s.session},{s.gender},{r['emotion']}")
-    (out / "speakers.csv").write_text("\n".join(lines) + "\n")
+    write_speakers(
+        out / "speakers.csv",
+        (dict(by_id[r["speaker"]]._asdict(), name=r["id"], emotion=r["emotion"]) for r in rows),
+    )
 
 
 def _coupling(corpus, parallel, cache: Path, seed: int, num_workers, progress) -> dict:
