@@ -5,8 +5,8 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.hmjax-installed
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test test-fast bench bench-quick bench-features bench-protocol lint clean \
-	notebooks notebooks-small notebooks-strip
+.PHONY: setup demo test test-fast bench bench-quick bench-features bench-protocol bench-stream \
+	lint clean notebooks notebooks-small notebooks-strip
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -42,6 +42,9 @@ bench-features: $(STAMP)
 
 bench-protocol: $(STAMP)
 	$(PY) benchmarks/protocol_speed.py
+
+bench-stream: $(STAMP)
+	$(PY) benchmarks/stream_speed.py
 
 # Notebooks are committed without outputs; executed copies go to outputs/notebooks/.
 notebooks: $(STAMP)

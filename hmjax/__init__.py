@@ -35,6 +35,7 @@ _EXPORTS = {
     "check_params": "hmjax.params",
     "make_params": "hmjax.params",
     "speak": "hmjax.agent",
+    "HeadMotionStream": "hmjax.stream",
     "synthesize": "hmjax.synthesis",
     "CovarianceFloor": "hmjax.unconstrained",
     "GradientFitInfo": "hmjax.unconstrained",
@@ -73,6 +74,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs
     from hmjax.em import FitInfo, SuffStats, e_step, em_step, fit, fit_batch, m_step
     from hmjax.io import load, save
     from hmjax.params import JDBNParams, check_params, make_params
+    from hmjax.stream import HeadMotionStream
     from hmjax.synthesis import synthesize
     from hmjax.unconstrained import (
         CovarianceFloor,

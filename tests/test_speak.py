@@ -22,65 +22,27 @@ from reference import random_params
 
 require_tts_wheels()
 
+from speak_fixtures import train_female_model  # noqa: E402
+from speak_fixtures import tts_features as _features  # noqa: E402
+
 import hmjax  # noqa: E402
-from hmjax.agent import MODEL_KIND, SpeakError, speak, speak_metadata  # noqa: E402
+from hmjax.agent import MODEL_KIND, SpeakError, speak  # noqa: E402
 from hmjax.agent import cache as speak_cache  # noqa: E402
 from hmjax.agent import defaults as speak_defaults  # noqa: E402
 from hmjax.cli import main as hmjax_main  # noqa: E402
-from hmjax.features import (  # noqa: E402
-    FeatureConfig,
-    fit_speaker_normaliser,
-    fit_synthetic_normaliser,
-    frame_count,
-    prosody,
-    read_wav,
-)
-from hmjax.parallel.silence import fill_silence  # noqa: E402
+from hmjax.features import frame_count  # noqa: E402
 from hmjax.render import RenderError, read_bvh  # noqa: E402
-from hmjax.tts import synthesize as tts  # noqa: E402
 from hmjax.tts.voices import resolve_voice  # noqa: E402
 
 FFPROBE = shutil.which("ffprobe")
 TEXT = "Well, I think we should go there tomorrow."
-TRAINING = [
-    "Hello there, how are you doing today?",
-    "I really do not know what you mean by that.",
-    "She sold the old house near the river last summer.",
-    "Could you please tell me where the station is?",
-]
-
-
-def _features(text: str | Path, voice=None):
-    """Prosody of a sentence spoken by ``voice``, or of a wav file, as speak measures it."""
-    if isinstance(text, Path):
-        waveform, sr = read_wav(text)
-    else:
-        waveform, sr, _ = tts(text, voice.name, voice.backend)
-    filled = fill_silence(waveform, sr, seed=0)
-    return prosody(filled, sr, None, 120.0, **FeatureConfig().prosody_options())["speech"]
 
 
 @pytest.fixture(scope="module")
 def female_model(tmp_path_factory) -> Path:
     """A small speak model of espeak:en-us+f3 trained on a few TTS sentences (not SIMULATED
     corpus data: a pipeline fixture), head motion a smoothed function of the prosody."""
-    from scipy.ndimage import uniform_filter1d
-
-    voice = resolve_voice("female")
-    raw = [_features(t, voice) for t in TRAINING]
-    natural = fit_speaker_normaliser(raw, ["spk"] * len(raw))
-    synthetic = fit_synthetic_normaliser(raw, [voice.folder] * len(raw), natural, raw, ["spk"] * 4)
-    speech = [synthetic.apply(x, voice.folder) for x in raw]
-    head = [
-        uniform_filter1d(np.stack([6 * x[:, 1], 4 * x[:, 0], 2 * x[:, 2]], 1), 24, 0)
-        for x in speech
-    ]
-    import jax
-
-    params = hmjax.init_lbg(jax.random.key(0), speech, head, num_states=4)
-    params, _ = hmjax.fit(params, speech, head, 2)
-    meta = speak_metadata(voice, "test-C", synthetic, FeatureConfig(), {"corpus": "test"})
-    return hmjax.save(tmp_path_factory.mktemp("model") / "female.npz", params, meta)
+    return train_female_model(tmp_path_factory.mktemp("model") / "female.npz")
 
 
 def test_speak_writes_what_the_pipeline_computes(tmp_path, female_model):

@@ -34,10 +34,17 @@ import numpy as np
 from hmjax.agent.cache import CONDITIONS
 from hmjax.agent.defaults import default_model
 from hmjax.agent.model import SpeakModel, load_speak_model
-from hmjax.agent.motion import feature_key, head_motion, save_motion, speech_features
+from hmjax.agent.motion import (
+    expressive,
+    feature_key,
+    head_motion,
+    save_motion,
+    speech_features,
+)
 from hmjax.agent.options import (
     FPS,
     SpeakError,
+    check_expressiveness,
     check_names,
     check_options,
     check_out,
@@ -147,7 +154,9 @@ def _features(waveform, sample_rate: int, models: list[SpeakModel]) -> dict[str,
     return speech
 
 
-def _motion_files(stage: Path, models, angles, *, text, voice: Voice, smooth_hz, bvh: bool):
+def _motion_files(
+    stage: Path, models, angles, *, text, voice: Voice, smooth_hz, expressiveness, bvh: bool
+):
     """``.npz`` (and ``.bvh``) of each condition's angles: ``(motion, bvh_files)``."""
     from hmjax.render import write_bvh
 
@@ -164,6 +173,7 @@ def _motion_files(stage: Path, models, angles, *, text, voice: Voice, smooth_hz,
             "units": "degrees",
             "fps": FPS,
             "smooth_hz": smooth_hz,
+            "expressiveness": expressiveness,
             "corpus": m.metadata.get("corpus"),
         }
         motion[m.condition] = save_motion(stage / f"{stem}.npz", angles[m.condition], meta)
@@ -210,6 +220,7 @@ def speak(
     video_fps: float = 30.0,
     smooth_hz: float | None = 4.0,
     minutes: float | None = None,
+    expressiveness: float = 1.0,
     progress: bool = True,
     log=print,
 ) -> SpeakResult:
@@ -238,6 +249,10 @@ def speak(
             0: raw output.
         minutes: size of the simulated corpus of a default model (default
             :data:`hmjax.agent.cache.DEFAULT_MINUTES`; at most a day).
+        expressiveness: gain on the motion's deviation from the model's neutral pose, in
+            ``[0, 10]``: 0 a still head, 1 the amplitude of the training corpus' head
+            motion (:mod:`hmjax.agent.calibration`; MMSE alone shrinks it; a model whose
+            corpus is not at hand keeps its raw amplitude), above 1 exaggerated.
         progress: progress bars while a default model trains.
         log: where progress messages go (``print``; ``None``: silent).
 
@@ -256,6 +271,7 @@ def speak(
     seconds: dict[str, float] = {}
     # 1. every check before any work
     smooth_hz = check_options(size, video_fps, smooth_hz, minutes)
+    expressiveness = check_expressiveness(expressiveness)
     models, conditions = check_names(models, "models"), check_names(conditions, "conditions")
     if not isinstance(out_dir, str | os.PathLike):
         raise SpeakError(f"the output folder must be a path, got {out_dir!r}")
@@ -283,11 +299,21 @@ def speak(
             speech = _features(waveform, sample_rate, loaded)
         with _timed(seconds, "synthesis"):
             angles = {
-                m.condition: head_motion(m, speech[feature_key(m)], smooth_hz) for m in loaded
+                m.condition: expressive(
+                    m, head_motion(m, speech[feature_key(m)], smooth_hz), smooth_hz, expressiveness
+                )
+                for m in loaded
             }
         with _timed(seconds, "bvh"):
             motion, bvh_files = _motion_files(
-                stage, loaded, angles, text=text, voice=chosen, smooth_hz=smooth_hz, bvh=bvh
+                stage,
+                loaded,
+                angles,
+                text=text,
+                voice=chosen,
+                smooth_hz=smooth_hz,
+                expressiveness=expressiveness,
+                bvh=bvh,
             )
         with _timed(seconds, "video"):
             videos = {}

@@ -18,7 +18,7 @@ from hmjax.agent.options import FPS
 from hmjax.files import atomic_file
 from hmjax.tts.voices import voice_gender
 
-__all__ = ["feature_key", "head_motion", "save_motion", "speech_features"]
+__all__ = ["expressive", "feature_key", "head_motion", "save_motion", "speech_features"]
 
 
 def speech_features(waveform, sample_rate: int, model: SpeakModel) -> np.ndarray:
@@ -52,6 +52,23 @@ def head_motion(model: SpeakModel, speech: np.ndarray, smooth_hz: float | None) 
     method = (model.metadata.get("synthesis") or {}).get("method", "mmse")
     key = jax.random.key(0) if method in KEYED_METHODS else None
     return synthesize(model.params, [speech], method, key, smooth_hz=smooth_hz)[0]
+
+
+def expressive(
+    model: SpeakModel, angles: np.ndarray, smooth_hz: float | None, expressiveness: float
+) -> np.ndarray:
+    """``angles`` with their deviation from the model's neutral pose scaled by
+    ``expressiveness`` times the calibration gain (:func:`hmjax.agent.calibration.offline_gain`;
+    1 where the model's corpus is not at hand)."""
+    from hmjax.agent.calibration import offline_gain
+    from hmjax.synthesis import neutral_pose
+
+    calibrated = offline_gain(model, smooth_hz) if expressiveness else None
+    gain = expressiveness * (1.0 if calibrated is None else calibrated)
+    if np.all(gain == 1.0):
+        return angles
+    neutral = neutral_pose(model.params)
+    return (neutral + gain * (angles - neutral)).astype(np.asarray(angles).dtype)
 
 
 def save_motion(path: Path, angles: np.ndarray, metadata: dict) -> Path:

@@ -15,6 +15,7 @@ __all__ = [
     "MAX_MINUTES",
     "MAX_SIZE",
     "SpeakError",
+    "check_expressiveness",
     "check_names",
     "check_options",
     "check_out",
@@ -24,6 +25,7 @@ __all__ = [
 FPS = 120.0  # the synthesized motion's frame rate
 MAX_SIZE = 4096  # pixels per panel
 MAX_MINUTES = 24 * 60.0  # a day of simulated audio for a default model
+MAX_EXPRESSIVENESS = 10.0  # ten times the training corpus' amplitude
 
 
 class SpeakError(ValueError):
@@ -83,6 +85,16 @@ def check_options(size, video_fps, smooth_hz, minutes) -> float | None:
         if not 0 < minutes <= MAX_MINUTES:
             raise SpeakError(f"minutes (--minutes) must be in (0, {MAX_MINUTES:g}], got {minutes}")
     return float(smooth_hz) if smooth_hz else None
+
+
+def check_expressiveness(value) -> float:
+    """The expressiveness gain, a number in [0, MAX_EXPRESSIVENESS]; else SpeakError."""
+    value = _number(value, "expressiveness (--expressiveness)")
+    if not 0 <= value <= MAX_EXPRESSIVENESS:
+        raise SpeakError(
+            f"expressiveness (--expressiveness) must be in [0, {MAX_EXPRESSIVENESS:g}], got {value}"
+        )
+    return float(value)
 
 
 def check_names(values, name: str) -> list:

@@ -50,7 +50,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=CONDITIONS,
         help="default model(s) to use without --model (C3-1); repeat for side by side",
     )
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="output folder (required unless --stream)"
+    )
     parser.add_argument("--separate", action="store_true", help="one video per condition")
     parser.add_argument("--no-video", action="store_true", help="skip the mp4")
     parser.add_argument("--size", type=int, default=480, help="video panel size in pixels (480)")
@@ -67,7 +69,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help=f"simulated corpus minutes of a default model ({DEFAULT_MINUTES:g})",
     )
+    parser.add_argument(
+        "--expressiveness",
+        type=float,
+        default=1.0,
+        help="motion gain about the neutral pose: 0 still, 1 the training corpus' amplitude "
+        "(calibrated), above 1 exaggerated (1)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    live = parser.add_argument_group(
+        "streaming",
+        "--stream prints the head frames as JSON lines while the speech plays: "
+        '{"t0": seconds, "fps": 120, "angles": [[pitch, yaw, roll], ...]} (degrees); '
+        "with --out it also writes speech.wav and head.npz",
+    )
+    live.add_argument("--stream", action="store_true", help="stream frames to stdout")
+    live.add_argument(
+        "--lag", type=float, default=0.2, help="latency bound in seconds (0.2; at least ~0.14)"
+    )
+    live.add_argument("--chunk-ms", type=float, default=20.0, help="audio chunk in ms (20)")
+    live.add_argument(
+        "--no-pace", action="store_true", help="push chunks as fast as possible, not in real time"
+    )
 
 
 class _Terminated(SystemExit):
@@ -115,6 +138,11 @@ def run(args: argparse.Namespace) -> int:
     (nothing of the run left in the output folder)."""
     from hmjax.render import RenderError  # imports the renderer: not for --help
 
+    if args.stream:
+        return _run_stream(args)
+    if args.out is None:
+        print("hmjax speak: error: --out is required (unless --stream)", file=sys.stderr)
+        return 2
     try:
         with _exit_on_sigterm() as received:
             result = speak(
@@ -129,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
                 video_fps=args.fps,
                 smooth_hz=args.smooth_hz,
                 minutes=args.minutes,
+                expressiveness=args.expressiveness,
                 progress=not args.quiet,
             )
     except (SpeakError, RenderError) as err:
@@ -147,4 +176,63 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {path}")
     timing = ", ".join(f"{k} {v:.1f} s" for k, v in result.seconds.items())
     print(f"  ({timing})")
+    return 0
+
+
+def _run_stream(args: argparse.Namespace) -> int:
+    """``hmjax speak --stream``: JSON lines of head frames on stdout as the speech plays."""
+    import json
+
+    import numpy as np
+
+    from hmjax.agent.motion import save_motion
+    from hmjax.stream import HeadMotionStream, StreamError
+    from hmjax.stream.speak import speak_stream
+    from hmjax.tts import TTSError
+    from hmjax.tts.voices import resolve_voice
+
+    if len(args.model) > 1 or args.condition or args.separate:
+        print(
+            "hmjax speak: error: --stream takes one --model (or the default model)", file=sys.stderr
+        )
+        return 2
+    smooth = args.smooth_hz or None
+    try:
+        stream = HeadMotionStream(
+            args.model[0] if args.model else "default",
+            args.voice,
+            args.lag,
+            args.expressiveness,
+            smooth_hz=smooth,
+            progress=not args.quiet,
+            log=lambda message: print(message, file=sys.stderr),
+        )
+        voice = resolve_voice(args.voice or stream.speak_model.voice)
+        chunks = speak_stream(
+            args.text, stream, voice, chunk_s=args.chunk_ms / 1000.0, pace=not args.no_pace
+        )
+        audio, angles = [], []
+        for chunk in chunks:
+            audio.append(chunk.samples)
+            angles.append(chunk.angles)
+            if len(chunk.angles):
+                line = {"t0": round(chunk.t0, 6), "fps": 120, "angles": chunk.angles.tolist()}
+                print(json.dumps(line, separators=(",", ":")), flush=True)
+    except (SpeakError, StreamError, TTSError) as err:
+        print(f"hmjax speak: error: {err}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # the reader went away (| head): not an error of ours
+        sys.stderr.close()
+        return 0
+    if args.out is not None:
+        import soundfile as sf
+
+        args.out.mkdir(parents=True, exist_ok=True)
+        sf.write(args.out / "speech.wav", np.concatenate(audio), chunk.sample_rate, "PCM_16")
+        meta = {"text": args.text, "voice": voice.label, "lag_s": args.lag, "stream": True}
+        save_motion(args.out / "head.npz", np.concatenate(angles), meta)
+        print(
+            f"hmjax speak: wrote {args.out / 'speech.wav'} and {args.out / 'head.npz'}",
+            file=sys.stderr,
+        )
     return 0
