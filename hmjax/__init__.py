@@ -74,7 +74,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs
     from hmjax.em import FitInfo, SuffStats, e_step, em_step, fit, fit_batch, m_step
     from hmjax.io import load, save
     from hmjax.params import JDBNParams, check_params, make_params
-    from hmjax.stream import HeadMotionStream
     from hmjax.synthesis import synthesize
     from hmjax.unconstrained import (
         CovarianceFloor,
