@@ -176,7 +176,7 @@ def test_agrees_with_offline_on_speech(sentence):
     x, sr = sentence
     from scipy.signal import resample_poly
 
-    x = resample_poly(x, 160, 441)  # 22.05 -> 16 kHz so the grid alignment below is exact
+    x = resample_poly(x, 320, 441)  # 22.05 -> 16 kHz so the grid alignment below is exact
     edge = 24
     # Intensity where both grids coincide: speech frames agree to 0.1 dB.
     xi = _aligned(x, StreamingProsody(SR).tau0_i)
@@ -188,7 +188,7 @@ def test_agrees_with_offline_on_speech(sentence):
     on, off = _stream(x, SR, [320]), prosody(fill_silence(x, SR, seed=0), SR)["speech"]
     a, b = on[edge:-edge], off[edge:-edge]
     corr = [np.corrcoef(a[:, f], b[:, f])[0, 1] for f in range(6)]
-    # measured here: F0 0.947, intensity and its derivatives >= 0.998 (F0 slopes differ
+    # measured here: F0 0.99, intensity and its derivatives >= 0.998 (F0 slopes differ
     # most: gap bridging and voicing)
     assert corr[0] > 0.9 and min(corr[1], corr[3], corr[5]) > 0.99
 

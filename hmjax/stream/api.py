@@ -208,7 +208,8 @@ class HeadMotionStream:
     Attributes:
         lag_frames: the smoother's look-ahead in frames.
         filter_delay_frames: frames of the filter's delay taken back.
-        feature_lookahead_s: the prosody's look-ahead (set at the first push).
+        feature_lookahead_s: the prosody's look-ahead (for 16 kHz until the first push,
+            then for its rate; they differ by at most a sample).
         gain: the per-axis calibration gain; ``calibrated``: whether it was measured.
         neutral: the pose expressiveness scales about.
     """
@@ -341,7 +342,10 @@ class HeadMotionStream:
         self.filter_delay_frames = delay
         self.lag_frames = budget - delay
         self._pipeline = MotionPipeline(self.params, self.lag_frames, self.smooth_hz, delay)
-        self.gain, self.calibrated = self._gain()
+        key = (self.lag_frames, self.filter_delay_frames)
+        if getattr(self, "_gain_key", None) != key:  # a new split: calibrate for it
+            self.gain, self.calibrated = self._gain()
+            self._gain_key = key
 
     def _gain(self) -> tuple[np.ndarray, bool]:
         c = self._calibration
