@@ -148,3 +148,18 @@ def test_stream_gain_restores_the_recorded_amplitude_on_held_out_sequences():
     scaled = mean + gain * (out - mean)
     ratio = scaled.std(0) / np.concatenate(train_h).std(0)
     assert np.all(np.abs(ratio - 1) < 0.10), ratio
+
+
+def test_compiled_once_per_lag_not_per_push(model):
+    from hmjax.stream.smoother import lag_step
+
+    params, x = model
+    s = FixedLagSmoother(params, 17)  # a lag no other test here uses
+    fresh = lag_step._cache_size()
+    s.compile()
+    before = lag_step._cache_size()
+    assert before == fresh + 1
+    for start in range(0, 90, 7):
+        s.push(x[start : start + 7])
+    s.flush()
+    assert lag_step._cache_size() == before

@@ -342,6 +342,7 @@ class HeadMotionStream:
         self.filter_delay_frames = delay
         self.lag_frames = budget - delay
         self._pipeline = MotionPipeline(self.params, self.lag_frames, self.smooth_hz, delay)
+        self._pipeline.smoother.compile()
         key = (self.lag_frames, self.filter_delay_frames)
         if getattr(self, "_gain_key", None) != key:  # a new split: calibrate for it
             self.gain, self.calibrated = self._gain()

@@ -164,6 +164,13 @@ class FixedLagSmoother:
         self.frames_out = 0
         self.closed = False
 
+    def compile(self) -> None:
+        """Compile the step for this model and lag now (a call that changes nothing), so
+        that no push pays for it."""
+        block = np.zeros((BLOCK, self._speech_dim), self._dtype)
+        none = np.zeros(BLOCK, bool)
+        jax.block_until_ready(lag_step(self.params, self.state, block, none, none))
+
     def _run(self, speech: np.ndarray, virtual: bool) -> np.ndarray:
         out = []
         for start in range(0, len(speech), BLOCK):
