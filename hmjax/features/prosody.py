@@ -44,6 +44,7 @@ __all__ = [
     "frame_count",
     "frame_times",
     "min_duration_s",
+    "praat_pitch",
     "prosody",
 ]
 
@@ -230,19 +231,7 @@ def prosody(
         )
     sound = parselmouth.Sound(x, sampling_frequency=float(sample_rate))
 
-    # Sec. 3.2: autocorrelation F0, 40 ms window (3 periods of a 75 Hz floor), 60 fps hop.
-    pitch = sound.to_pitch_ac(
-        time_step=config.time_step,
-        pitch_floor=config.pitch_floor,
-        max_number_of_candidates=config.max_number_of_candidates,
-        very_accurate=config.very_accurate,
-        silence_threshold=config.silence_threshold,
-        voicing_threshold=config.voicing_threshold,
-        octave_cost=config.octave_cost,
-        octave_jump_cost=config.octave_jump_cost,
-        voiced_unvoiced_cost=config.voiced_unvoiced_cost,
-        pitch_ceiling=config.pitch_ceiling,
-    )
+    pitch = praat_pitch(sound, config)
     pitch_times = np.asarray(pitch.xs(), dtype=np.float64)
     f0_native = np.asarray(pitch.selected_array["frequency"], dtype=np.float64)
     voiced_native = f0_native > 0  # Praat marks unvoiced frames with 0 Hz
@@ -301,6 +290,25 @@ def prosody(
         "intensity_db": out_i,
         "times": times,
     }
+
+
+def praat_pitch(sound: parselmouth.Sound, config: ProsodyConfig) -> parselmouth.Pitch:
+    """Praat's "To Pitch (ac)" of ``sound`` with every setting of ``config``.
+
+    Sec. 3.2: autocorrelation F0, 40 ms window (3 periods of a 75 Hz floor), 60 fps hop.
+    """
+    return sound.to_pitch_ac(
+        time_step=config.time_step,
+        pitch_floor=config.pitch_floor,
+        max_number_of_candidates=config.max_number_of_candidates,
+        very_accurate=config.very_accurate,
+        silence_threshold=config.silence_threshold,
+        voicing_threshold=config.voicing_threshold,
+        octave_cost=config.octave_cost,
+        octave_jump_cost=config.octave_jump_cost,
+        voiced_unvoiced_cost=config.voiced_unvoiced_cost,
+        pitch_ceiling=config.pitch_ceiling,
+    )
 
 
 def _derivatives(x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:

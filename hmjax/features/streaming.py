@@ -36,7 +36,7 @@ import numpy as np
 import parselmouth
 
 from hmjax.errors import BadInputError
-from hmjax.features.prosody import ProsodyConfig, frame_count, min_duration_s
+from hmjax.features.prosody import ProsodyConfig, frame_count, min_duration_s, praat_pitch
 
 __all__ = ["StreamingProsody"]
 
@@ -345,7 +345,6 @@ class StreamingProsody:
 
     def _pitch_frame(self, j: int, hi: int) -> float:
         """Raw F0 of pitch frame j (model unit; NaN when unvoiced), context to ``hi``."""
-        cfg = self.config
         lo = max(0, j - self.context)
         a, b = self._pitch_segment(lo, hi)
         x = self._segment(a, b)
@@ -354,18 +353,7 @@ class StreamingProsody:
         sound = parselmouth.Sound(
             x, sampling_frequency=float(self.sample_rate), start_time=a / self.sample_rate
         )
-        pitch = sound.to_pitch_ac(
-            time_step=cfg.time_step,
-            pitch_floor=cfg.pitch_floor,
-            max_number_of_candidates=cfg.max_number_of_candidates,
-            very_accurate=cfg.very_accurate,
-            silence_threshold=cfg.silence_threshold,
-            voicing_threshold=cfg.voicing_threshold,
-            octave_cost=cfg.octave_cost,
-            octave_jump_cost=cfg.octave_jump_cost,
-            voiced_unvoiced_cost=cfg.voiced_unvoiced_cost,
-            pitch_ceiling=cfg.pitch_ceiling,
-        )
+        pitch = praat_pitch(sound, self.config)
         times = np.asarray(pitch.xs())
         k = int(np.argmin(np.abs(times - (self.tau0_p + j * self.dt))))
         hz = float(pitch.selected_array["frequency"][k])
