@@ -219,7 +219,7 @@ _BAD = {
             write_wav(r / "one_sample.wav", np.array([0.1])),
             write_headpose_csv(r / "one_sample.headpose.csv", head_curves(2, 25.0)),
         ),
-        "audio too short for Praat (0.000 s < 0.057 s)",
+        "audio too short for Praat (0.000 s < 0.080 s)",
         "one_sample.wav",
     ),
     "low_rate": (

@@ -279,7 +279,7 @@ def _ragged():
         (lambda x: np.zeros(SR, dtype=np.int16), "all zeros"),
         (lambda x: np.full(SR, 128, dtype=np.uint8), "all zeros"),  # unsigned PCM midpoint
         (lambda x: x[:0], "empty audio"),
-        (lambda x: x[:1], r"too short for Praat \(0\.000 s < 0\.057 s\)"),
+        (lambda x: x[:1], r"too short for Praat \(0\.000 s < 0\.080 s\)"),
         (lambda x: x[:800], r"too short for Praat \(0\.050 s"),
         (lambda x: np.full(x.size, 0.5), "no voiced frame"),  # DC: no periodicity
         (lambda x: x * 1e-300, "no voiced frame"),  # below Praat's silence threshold
@@ -310,7 +310,7 @@ def test_check_audio_is_the_one_length_and_rate_rule():
     x, _ = harmonic(150.0, 0.5)
     out, rate = check_audio(np.round(x * 32767).astype(np.int16), 16000.0)
     assert out.dtype == np.float64 and rate == 16000 and isinstance(rate, int)
-    assert min_duration_s() == pytest.approx(3 / 75 + 1 / 60)
+    assert min_duration_s() == pytest.approx(max(3 / 75 + 1 / 60, 6.4 / 80), abs=2e-6)
     shortest = int(np.ceil(min_duration_s() * SR))
     check_audio(x[:shortest], SR)
     with pytest.raises(BadInputError, match="too short") as err:
@@ -318,7 +318,13 @@ def test_check_audio_is_the_one_length_and_rate_rule():
     assert err.value.path.name == "a.wav"
     # A lower pitch floor means a longer window: the limit follows the config.
     with pytest.raises(BadInputError, match="too short"):
-        check_audio(x[:shortest], SR, ProsodyConfig(pitch_floor=50.0))
+        check_audio(x[:shortest], SR, ProsodyConfig(pitch_floor=30.0))
+    # Audio long enough for the pitch window but not the intensity one is refused too, not
+    # left to Praat's intensity error.
+    pitch_only = int(np.ceil((3 / 75 + 1 / 60) * SR))
+    with pytest.raises(BadInputError, match="too short"):
+        prosody(x[:pitch_only], SR)
+    assert prosody(x[:shortest], SR)["speech"].shape[1] == 6
 
 
 @pytest.mark.parametrize(

@@ -19,7 +19,8 @@ utterances that feature extraction would refuse):
   (digital silence has no prosody: an error, not a zero contour), with float samples
   within +-2**31 (anything larger is not audio, not even unscaled 32-bit PCM);
 - at least :func:`min_duration_s` seconds: three periods of the pitch floor (Praat's
-  window) plus one hop, 0.057 s with the defaults.
+  pitch window) plus one hop, and the intensity window (6.4 periods of its minimum
+  pitch): 0.080 s with the defaults.
 """
 
 from __future__ import annotations
@@ -136,9 +137,12 @@ def frame_times(num_frames: int, fps: float = 120.0) -> np.ndarray:
 
 
 def min_duration_s(config: ProsodyConfig | None = None) -> float:
-    """Shortest audio Praat analyses: three periods of the pitch floor plus one hop."""
+    """Shortest audio Praat analyses: three periods of the pitch floor plus one hop (F0),
+    and no less than the intensity window, 6.4 periods of its minimum pitch (plus 1 us:
+    Praat's own quotient rounds up)."""
     config = config or ProsodyConfig()
-    return 3.0 / config.pitch_floor + config.time_step
+    pitch = 3.0 / config.pitch_floor + config.time_step
+    return max(pitch, 6.4 / config.intensity_minimum_pitch + 1e-6)
 
 
 def check_audio(
