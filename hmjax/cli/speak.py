@@ -216,7 +216,8 @@ def _run_stream(args: argparse.Namespace) -> int:
             audio.append(chunk.samples)
             angles.append(chunk.angles)
             if len(chunk.angles):
-                line = {"t0": round(chunk.t0, 6), "fps": 120, "angles": chunk.angles.tolist()}
+                angles_out = np.round(chunk.angles.astype(np.float64), 4).tolist()
+                line = {"t0": round(chunk.t0, 6), "fps": 120, "angles": angles_out}
                 print(json.dumps(line, separators=(",", ":")), flush=True)
     except (SpeakError, StreamError, TTSError) as err:
         print(f"hmjax speak: error: {err}", file=sys.stderr)
