@@ -87,6 +87,7 @@ def main(argv=None) -> int:
     from hmjax.agent.model import load_speak_model
     from hmjax.agent.motion import speech_features
     from hmjax.features import frame_count
+    from hmjax.features.streaming import StreamingProsody
     from hmjax.stream import HeadMotionStream, fixed_lag_mmse
     from hmjax.stream.smoother import lag_step
     from hmjax.stream.speak import spoken_audio
@@ -144,7 +145,7 @@ def main(argv=None) -> int:
     raw_offline = synthesize(model.params, offline_speech, "mmse")
     smooth_offline = synthesize(model.params, offline_speech, "mmse", smooth_hz=4.0)
     rms = lambda a, b: float(np.sqrt(np.mean((np.concatenate(a) - np.concatenate(b)) ** 2)))  # noqa: E731
-    minimum = warm.feature_lookahead_s
+    minimum = StreamingProsody(rate, f0_gap_frames=0).lookahead_s  # the least lag_s
     for lag_s in (0.0, 0.1, 0.2, 0.5):
         frames = int(round(lag_s * 120))
         only = rms(fixed_lag_mmse(model.params, offline_speech, frames), raw_offline)

@@ -60,7 +60,7 @@ def test_output_does_not_depend_on_the_chunk_size(female_model, audio):
 
 def test_frames_come_out_within_the_lag(female_model, audio):
     pcm, rate = audio
-    for lag_s in (0.15, 0.3):
+    for lag_s in (0.1, 0.15, 0.3):
         s = HeadMotionStream(female_model, lag_s=lag_s)
         step = int(0.02 * rate)
         pushed = got = 0

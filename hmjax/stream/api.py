@@ -56,6 +56,9 @@ from hmjax.stream.smoother import FixedLagSmoother
 __all__ = ["HeadMotionStream", "MotionPipeline", "StreamError", "stream_gain"]
 
 _NOMINAL_RATE = 16000  # the rate the smoother is compiled for before the first push
+#: Pitch frames of look-ahead of the unvoiced-F0 bridge when the lag allows (0.141 s of
+#: prosody look-ahead in all; 0 frames: 0.094 s, the least).
+F0_GAP_FRAMES = 3
 
 
 class StreamError(ValueError):
@@ -202,7 +205,9 @@ class HeadMotionStream:
         lookahead: look-ahead options of the streaming prosody
             (:class:`~hmjax.features.streaming.StreamingProsody`: ``f0_gap_frames``,
             ``right_frames``, ``context_frames``); more look-ahead tracks offline features
-            more closely, at the cost of lag.
+            more closely, at the cost of lag. By default the F0 gap bridge looks 3 frames
+            ahead (0.141 s of prosody look-ahead), fewer when ``lag_s`` is shorter (down
+            to 0 frames, 0.094 s, the least ``lag_s``).
         progress, log: progress bars and messages while a default model trains.
 
     Attributes:
@@ -316,15 +321,24 @@ class HeadMotionStream:
         self._group = meta["voice_group"]
 
     def _new_prosody(self, rate: int):
+        """The streaming prosody; unless ``lookahead`` fixes it, the F0 gap bridge gets
+        :data:`F0_GAP_FRAMES` frames, or fewer when ``lag_s`` cannot pay for them."""
         from hmjax.features.streaming import StreamingProsody
 
         placeholder = float(self._normaliser.offsets[self._group][0])  # the voice's mean F0
+        options = dict(self._lookahead)
+        gaps = [options.pop("f0_gap_frames")] if "f0_gap_frames" in options else None
         try:
-            return StreamingProsody(
-                rate, self._prosody, FPS, f0_placeholder=placeholder, **self._lookahead
-            )
+            for gap in gaps or range(F0_GAP_FRAMES, -1, -1):
+                prosody = StreamingProsody(
+                    rate, self._prosody, FPS, f0_gap_frames=gap, f0_placeholder=placeholder,
+                    **options,
+                )  # fmt: skip
+                if prosody.lookahead_s <= self.lag_s + 1e-12:
+                    break
         except (TypeError, ValueError) as err:
             raise StreamError(f"lookahead: {err}") from None
+        return prosody
 
     def _setup(self, rate: int) -> None:
         """Prosody for ``rate``, the lag split, the pipeline and the gain."""
@@ -332,7 +346,7 @@ class HeadMotionStream:
         budget = math.floor((self.lag_s - prosody.lookahead_s) * FPS + 1e-9)
         if budget < 0:
             raise StreamError(
-                f"lag_s={self.lag_s:g} s is below the {prosody.lookahead_s:.3f} s that the "
+                f"lag_s={self.lag_s:g} s is below the {prosody.lookahead_s:.4f} s that the "
                 "prosody analysis looks ahead; use a larger lag_s"
             )
         full = CausalLowpass(self.smooth_hz, FPS).delay_frames if self.smooth_hz else 0
