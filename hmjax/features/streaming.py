@@ -36,7 +36,13 @@ import numpy as np
 import parselmouth
 
 from hmjax.errors import BadInputError
-from hmjax.features.prosody import ProsodyConfig, frame_count, min_duration_s, praat_pitch
+from hmjax.features.prosody import (
+    MIN_SAMPLE_RATE,
+    ProsodyConfig,
+    frame_count,
+    min_duration_s,
+    praat_pitch,
+)
 
 __all__ = ["StreamingProsody"]
 
@@ -212,11 +218,12 @@ class StreamingProsody:
         Praat frames $k, k+1$; the second derivative at $k+1$ needs values to $k+3$; F0 at
         $k+3$ needs raw pitch to $k+3+G$, analysed with $r$ frames of right context, whose
         window ends $W_p/2$ past its centre, plus the segment margin $\delta/2$ and one
-        sample of rounding. Intensity: $k+3$ and $W_i/2$.
+        sample of rounding at the lowest rate Praat is given (so the bound is the same at
+        every rate). Intensity: $k+3$ and $W_i/2$.
         """
         pitch = (3 + self.right + self.gap) * self.dt + self.win_p / 2
         intensity = 3 * self.dt + self.win_i / 2
-        return max(pitch, intensity) + self.delta / 2 + 1.0 / self.sample_rate
+        return max(pitch, intensity) + self.delta / 2 + 1.0 / MIN_SAMPLE_RATE
 
     def push(self, samples: np.ndarray) -> np.ndarray:
         """Add audio; the new frames, (n, 6) float64 ``[F0, I, dF0, dI, ddF0, ddI]``."""
