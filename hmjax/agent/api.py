@@ -8,7 +8,8 @@ Pipeline, one step each below: check every option and model file; speak the text
 the TTS voice (:mod:`hmjax.tts`); load (or train once and cache) the default models
 (:mod:`hmjax.agent.defaults`); write ``speech.wav`` and read it back, so the motion follows
 exactly what is heard; the model's speech features (:func:`hmjax.agent.motion.speech_features`);
-the head motion (:func:`hmjax.synthesize`, MMSE, low-passed at 4 Hz); the ``.npz`` and BVH
+the head motion (:func:`hmjax.synthesize`, MMSE, low-passed at 4 Hz, scaled by the
+expressiveness: :mod:`hmjax.agent.calibration`); the ``.npz`` and BVH
 files (:func:`hmjax.render.write_bvh`); the video with the speech
 (:func:`hmjax.render.render_video`).
 
