@@ -417,7 +417,8 @@ def test_sigterm_swallowed_by_a_gc_callback_still_leaves_no_output(tmp_path, mon
 
     class RaisesInDel:
         def __del__(self):
-            signal.raise_signal(signal.SIGTERM)  # the handler runs here; its raise is ignored
+            # The handler, as when the signal lands in here: its raise is ignored.
+            signal.getsignal(signal.SIGTERM)(signal.SIGTERM, None)
 
     def finishing_speak(text, out_dir, **options):
         folder = Path(out_dir) / "female"
@@ -431,8 +432,11 @@ def test_sigterm_swallowed_by_a_gc_callback_still_leaves_no_output(tmp_path, mon
         )
 
     monkeypatch.setattr(cli_speak, "speak", finishing_speak)
+    reported = []  # what Python would print as "Exception ignored in ..." with a traceback
+    monkeypatch.setattr(sys, "unraisablehook", reported.append)
     assert hmjax_main(["speak", TEXT, "--out", str(out), "--quiet"]) == 128 + signal.SIGTERM
     assert capsys.readouterr().err.strip().endswith("hmjax speak: terminated by SIGTERM")
+    assert reported == [] and sys.unraisablehook == reported.append  # restored after
     assert list(out.iterdir()) == []
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
 

@@ -115,11 +115,17 @@ def _exit_on_sigterm() -> Iterator[list[int]]:
         received.append(signum)
         raise _Terminated(128 + signum)
 
+    def unraisable(info):  # the swallowed _Terminated is in `received`: no traceback
+        if not isinstance(info.exc_value, _Terminated):
+            previous_hook(info)
+
     previous = signal.signal(signal.SIGTERM, handler)
+    previous_hook, sys.unraisablehook = sys.unraisablehook, unraisable
     try:
         yield received
     finally:
         signal.signal(signal.SIGTERM, previous)
+        sys.unraisablehook = previous_hook
 
 
 def _remove(files: list[Path], out: Path) -> None:
