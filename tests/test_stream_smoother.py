@@ -121,11 +121,7 @@ def test_pipeline_shifts_the_filter_output_back_by_its_delay(model):
     q = MotionPipeline(params, lag_frames=5, smooth_hz=4.0)
     assert len(q.push(x[: 5 + q.delay_frames + 1])) == 1
     # Without a filter the pipeline is the smoother; a partial delay is capped.
-    np.testing.assert_allclose(
-        np.concatenate([MotionPipeline(params, 5, None).push(x), np.zeros((0, 2))])[:80],
-        mmse[:80],
-        atol=1e-6,
-    )
+    np.testing.assert_allclose(MotionPipeline(params, 5, None).push(x)[:80], mmse[:80], atol=1e-6)
     assert MotionPipeline(params, 5, 4.0, delay_frames=2).delay_frames == 2
 
 

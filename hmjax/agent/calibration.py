@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hmjax.agent.model import SpeakModel
+from hmjax.agent.model import SpeakModel, synthesis_method
 from hmjax.files import atomic_file
 
 __all__ = ["cached_gain", "offline_gain", "training_data"]
@@ -115,12 +115,9 @@ def cached_gain(
 def offline_gain(model: SpeakModel, smooth_hz: float | None) -> np.ndarray | None:
     """The gain of :func:`hmjax.agent.motion.head_motion` (the model's synthesis method,
     low-passed at ``smooth_hz``) for ``model``; ``None`` when its corpus is not at hand."""
-    import jax
+    from hmjax.synthesis import calibrate_gain
 
-    from hmjax.synthesis import KEYED_METHODS, calibrate_gain
-
-    method = (model.metadata.get("synthesis") or {}).get("method", "mmse")
-    key = jax.random.key(0) if method in KEYED_METHODS else None
+    method, key = synthesis_method(model)
     settings = {"synthesis": "offline", "method": method, "smooth_hz": smooth_hz}
     compute = lambda speech, head: calibrate_gain(  # noqa: E731
         model.params, speech, head, method, key, smooth_hz

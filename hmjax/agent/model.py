@@ -14,7 +14,7 @@ from typing import Any
 from hmjax.agent.options import SpeakError
 from hmjax.tts.voices import Voice
 
-__all__ = ["MODEL_KIND", "SpeakModel", "load_speak_model", "speak_metadata"]
+__all__ = ["MODEL_KIND", "SpeakModel", "load_speak_model", "speak_metadata", "synthesis_method"]
 
 MODEL_KIND = "hmjax.speak-model"
 
@@ -61,6 +61,19 @@ def speak_metadata(
         "synthesis": {"method": "mmse"},
         **(extra or {}),
     }
+
+
+def synthesis_method(model: SpeakModel) -> tuple[str, Any]:
+    """The model's synthesis method (metadata ``synthesis.method``, MMSE by default) and its
+    PRNG key: ``jax.random.key(0)`` for the random methods, else ``None``."""
+    from hmjax.synthesis import KEYED_METHODS
+
+    method = (model.metadata.get("synthesis") or {}).get("method", "mmse")
+    if method not in KEYED_METHODS:
+        return method, None
+    import jax
+
+    return method, jax.random.key(0)
 
 
 def _unfit_reason(meta: dict) -> str | None:

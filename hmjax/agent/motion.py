@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hmjax.agent.model import SpeakModel
+from hmjax.agent.model import SpeakModel, synthesis_method
 from hmjax.agent.options import FPS
 from hmjax.files import atomic_file
 from hmjax.tts.voices import voice_gender
@@ -45,12 +45,9 @@ def feature_key(model: SpeakModel) -> str:
 def head_motion(model: SpeakModel, speech: np.ndarray, smooth_hz: float | None) -> np.ndarray:
     """``(T, 3)`` angles from ``speech`` with the model's synthesis method (MMSE by default;
     random methods draw with ``jax.random.key(0)``), low-passed at ``smooth_hz``."""
-    import jax
+    from hmjax.synthesis import synthesize
 
-    from hmjax.synthesis import KEYED_METHODS, synthesize
-
-    method = (model.metadata.get("synthesis") or {}).get("method", "mmse")
-    key = jax.random.key(0) if method in KEYED_METHODS else None
+    method, key = synthesis_method(model)
     return synthesize(model.params, [speech], method, key, smooth_hz=smooth_hz)[0]
 
 

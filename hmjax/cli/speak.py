@@ -85,7 +85,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     live.add_argument("--stream", action="store_true", help="stream frames to stdout")
     live.add_argument(
-        "--lag", type=float, default=0.2, help="latency bound in seconds (0.2; at least ~0.14)"
+        "--lag", type=float, default=0.2, help="latency bound in seconds (0.2; at least 0.094)"
     )
     live.add_argument("--chunk-ms", type=float, default=20.0, help="audio chunk in ms (20)")
     live.add_argument(

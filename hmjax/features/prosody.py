@@ -42,6 +42,8 @@ __all__ = [
     "SPEECH_FEATURES",
     "ProsodyConfig",
     "check_audio",
+    "check_rate",
+    "float_samples",
     "frame_count",
     "frame_times",
     "min_duration_s",
@@ -167,6 +169,23 @@ def check_audio(
         BadInputError: naming ``source`` and the problem.
     """
     config = config or ProsodyConfig()
+    rate = check_rate(sample_rate, config, source)
+    x = float_samples(waveform, source)
+    duration = x.size / rate
+    if duration < min_duration_s(config):
+        raise BadInputError(
+            source,
+            f"audio too short for Praat ({duration:.3f} s < {min_duration_s(config):.3f} s)",
+        )
+    return x, rate
+
+
+def check_rate(
+    sample_rate: float, config: ProsodyConfig | None = None, source: str | Path | None = None
+) -> int:
+    """``sample_rate`` as an int if F0 analysis can use it (see the module docstring), else
+    BadInputError naming ``source``."""
+    config = config or ProsodyConfig()
     rate = _whole(sample_rate, "sample_rate", source)
     minimum = max(MIN_SAMPLE_RATE, 2.0 * config.pitch_ceiling)
     if rate < minimum:
@@ -175,14 +194,7 @@ def check_audio(
             f"sample rate {rate} Hz is below the {minimum:g} Hz that F0 analysis needs "
             f"(pitch ceiling {config.pitch_ceiling:g} Hz)",
         )
-    x = _as_float_waveform(waveform, source)
-    duration = x.size / rate
-    if duration < min_duration_s(config):
-        raise BadInputError(
-            source,
-            f"audio too short for Praat ({duration:.3f} s < {min_duration_s(config):.3f} s)",
-        )
-    return x, rate
+    return rate
 
 
 def prosody(
@@ -332,7 +344,11 @@ def _whole(value: Any, name: str, source: str | Path | None) -> int:
     return int(value)
 
 
-def _as_float_waveform(waveform: np.ndarray, source: str | Path | None) -> np.ndarray:
+def float_samples(
+    waveform: np.ndarray, source: str | Path | None, *, allow_silent: bool = False
+) -> np.ndarray:
+    """``waveform`` as finite float64 samples (integer PCM scaled to [-1, 1)), or
+    BadInputError naming ``source``; all zeros is refused unless ``allow_silent``."""
     try:
         x = np.asarray(waveform)
     except Exception as err:  # ragged lists and the like
@@ -359,6 +375,6 @@ def _as_float_waveform(waveform: np.ndarray, source: str | Path | None) -> np.nd
         raise BadInputError(
             source, f"samples up to {peak:.3g}: not audio (float samples lie in [-1, 1])"
         )
-    if peak == 0.0:
+    if peak == 0.0 and not allow_silent:
         raise BadInputError(source, "audio is all zeros (digital silence)")
     return x

@@ -17,10 +17,10 @@ shifted back by its delay; the expressiveness gain about the neutral pose.
 **Lag.** Frame $t$ (time $t / 120$ s) is returned by the push after which the audio
 reaches $t / 120 + \text{lag\_s}$, at the latest. The lag pays, in order, for the
 prosody's look-ahead (``feature_lookahead_s``: Praat's windows, the F0 gap fill, the
-derivatives; about 0.14 s), the filter's delay (``filter_delay_frames``, up to 7 frames at
-4 Hz; what the lag cannot pay is left uncompensated, so the motion then trails the speech
-by the rest) and the smoother's look-ahead (``lag_frames``). ``lag_s`` below the
-prosody's look-ahead is refused.
+derivatives; 0.141 s, shortened to as little as 0.094 s when ``lag_s`` is shorter), the
+filter's delay (``filter_delay_frames``, up to 7 frames at 4 Hz; what the lag cannot pay is
+left uncompensated, so the motion then trails the speech by the rest) and the smoother's
+look-ahead (``lag_frames``). ``lag_s`` below 0.094 s is refused.
 
 **Chunks.** The output does not depend on how the audio is cut: every analysis window
 sits on a fixed grid of the stream's time, so 10 ms and 1 s chunks give the same frames.
@@ -46,16 +46,23 @@ from pathlib import Path
 import numpy as np
 
 from hmjax.agent.calibration import cached_gain
+from hmjax.agent.defaults import default_model
 from hmjax.agent.model import SpeakModel, load_speak_model
 from hmjax.agent.options import FPS, MAX_EXPRESSIVENESS, SpeakError
-from hmjax.features.prosody import MAX_ABS_SAMPLE, MIN_SAMPLE_RATE, ProsodyConfig
+from hmjax.errors import BadInputError
+from hmjax.features import FeatureConfig, SpeechNormaliser
+from hmjax.features.prosody import ProsodyConfig, check_rate, float_samples
+from hmjax.features.streaming import StreamingProsody
 from hmjax.params import JDBNParams
 from hmjax.stream.filter import CausalLowpass
 from hmjax.stream.smoother import FixedLagSmoother
+from hmjax.synthesis import neutral_pose
+from hmjax.tts import TTSError
+from hmjax.tts.voices import resolve_voice, voice_gender
 
 __all__ = ["HeadMotionStream", "MotionPipeline", "StreamError", "stream_gain"]
 
-_NOMINAL_RATE = 16000  # the rate the smoother is compiled for before the first push
+_NOMINAL_RATE = 16000  # the prosody's rate until the first push (its look-ahead is the same)
 #: Pitch frames of look-ahead of the unvoiced-F0 bridge when the lag allows (0.141 s of
 #: prosody look-ahead in all; 0 frames: 0.094 s, the least).
 F0_GAP_FRAMES = 3
@@ -143,44 +150,18 @@ def _number(value, name: str, low: float, high: float = math.inf) -> float:
     return float(value)
 
 
-def _rate(value) -> int:
-    ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
-    if not ok or not math.isfinite(value) or value <= 0 or value != math.floor(value):
-        raise StreamError(f"sample_rate must be a positive whole number of Hz, got {value!r}")
-    return int(value)
-
-
 def _samples(chunk) -> np.ndarray:
-    """``chunk`` as float64 in [-1, 1] (integer PCM scaled), or StreamError."""
+    """``chunk`` as float64 samples (integer PCM scaled; silence allowed), or StreamError."""
     try:
         x = np.asarray(chunk)
     except Exception as err:  # ragged lists and the like
         raise StreamError(f"the chunk is not an array of samples ({err})") from None
-    if x.dtype.kind not in "iuf":
-        raise StreamError(
-            f"the chunk must hold real numbers (float or integer PCM), got dtype {x.dtype}"
-        )
-    if x.ndim != 1:
-        raise StreamError(f"the chunk must be 1-D (mono samples), got shape {x.shape}")
     if x.size == 0:
         raise StreamError("empty chunk (0 samples)")
-    if x.dtype.kind == "u":
-        half = float(np.iinfo(x.dtype).max // 2 + 1)
-        x = (x.astype(np.float64) - half) / half
-    elif x.dtype.kind == "i":
-        x = x.astype(np.float64) / float(np.iinfo(x.dtype).max + 1)
-    else:
-        x = x.astype(np.float64)
-    bad = ~np.isfinite(x)
-    if bad.any():
-        raise StreamError(
-            f"the chunk holds {int(bad.sum())} NaN or infinite samples "
-            f"(the first at sample {int(bad.argmax())})"
-        )
-    peak = float(np.abs(x).max())
-    if peak > MAX_ABS_SAMPLE:
-        raise StreamError(f"samples up to {peak:.3g}: not audio (float samples lie in [-1, 1])")
-    return x
+    try:
+        return float_samples(x, None, allow_silent=True)
+    except BadInputError as err:
+        raise StreamError(f"bad chunk: {err.reason}") from None
 
 
 class HeadMotionStream:
@@ -213,8 +194,7 @@ class HeadMotionStream:
     Attributes:
         lag_frames: the smoother's look-ahead in frames.
         filter_delay_frames: frames of the filter's delay taken back.
-        feature_lookahead_s: the prosody's look-ahead (for 16 kHz until the first push,
-            then for its rate; they differ by at most a sample).
+        feature_lookahead_s: the prosody's look-ahead (the same at every sample rate).
         gain: the per-axis calibration gain; ``calibrated``: whether it was measured.
         neutral: the pose expressiveness scales about.
     """
@@ -235,8 +215,6 @@ class HeadMotionStream:
         progress: bool = False,
         log=None,
     ):
-        from hmjax.synthesis import neutral_pose
-
         self.lag_s = _number(lag_s, "lag_s", 0.0, 60.0)
         if smooth_hz is not None:
             smooth_hz = _number(smooth_hz, "smooth_hz", 0.0, FPS / 2)
@@ -277,14 +255,9 @@ class HeadMotionStream:
 
     @staticmethod
     def _speak_model(model, voice, progress, log) -> SpeakModel | None:
-        from hmjax.tts import TTSError
-        from hmjax.tts.voices import resolve_voice
-
         if isinstance(model, SpeakModel):
             return model
         if isinstance(model, str) and model == "default":
-            from hmjax.agent.defaults import default_model
-
             try:
                 chosen = resolve_voice(voice if voice is not None else "female")
             except TTSError as err:
@@ -309,9 +282,6 @@ class HeadMotionStream:
         return None
 
     def _init_from_metadata(self, model: SpeakModel) -> None:
-        from hmjax.features import FeatureConfig, SpeechNormaliser
-        from hmjax.tts.voices import voice_gender
-
         meta = model.metadata
         config = FeatureConfig.from_dict(meta.get("features") or {})
         backend, _, name = model.voice.partition(":")
@@ -323,8 +293,6 @@ class HeadMotionStream:
     def _new_prosody(self, rate: int):
         """The streaming prosody; unless ``lookahead`` fixes it, the F0 gap bridge gets
         :data:`F0_GAP_FRAMES` frames, or fewer when ``lag_s`` cannot pay for them."""
-        from hmjax.features.streaming import StreamingProsody
-
         placeholder = float(self._normaliser.offsets[self._group][0])  # the voice's mean F0
         options = dict(self._lookahead)
         gaps = [options.pop("f0_gap_frames")] if "f0_gap_frames" in options else None
@@ -357,10 +325,7 @@ class HeadMotionStream:
         self.lag_frames = budget - delay
         self._pipeline = MotionPipeline(self.params, self.lag_frames, self.smooth_hz, delay)
         self._pipeline.smoother.compile()
-        key = (self.lag_frames, self.filter_delay_frames)
-        if getattr(self, "_gain_key", None) != key:  # a new split: calibrate for it
-            self.gain, self.calibrated = self._gain()
-            self._gain_key = key
+        self.gain, self.calibrated = self._gain()
 
     def _gain(self) -> tuple[np.ndarray, bool]:
         c = self._calibration
@@ -424,22 +389,19 @@ class HeadMotionStream:
                 or a closed stream.
         """
         self._check_open()
-        rate = _rate(sample_rate)
-        if self.sample_rate is None:
-            minimum = max(MIN_SAMPLE_RATE, 2.0 * self._prosody.pitch_ceiling)
-            if rate < minimum:
-                raise StreamError(
-                    f"sample rate {rate} Hz is below the {minimum:g} Hz that F0 analysis needs"
-                )
-        elif rate != self.sample_rate:
+        try:
+            rate = check_rate(sample_rate, self._prosody)
+        except BadInputError as err:
+            raise StreamError(err.reason) from None
+        if self.sample_rate is not None and rate != self.sample_rate:
             raise StreamError(
                 f"sample rate changed from {self.sample_rate} to {rate} Hz mid-stream; "
                 "resample the audio or start a new stream"
             )
         x = _samples(chunk)
         if self.sample_rate is None:
-            if rate != _NOMINAL_RATE:
-                self._setup(rate)
+            if rate != _NOMINAL_RATE:  # the same look-ahead, so the same lag split and gain
+                self._prosody_stream = self._new_prosody(rate)
             self.sample_rate = rate
         try:
             speech = self._prosody_stream.push(x)
@@ -465,11 +427,7 @@ class HeadMotionStream:
         return self._scaled(np.concatenate(head))
 
     def _normalised(self, speech: np.ndarray) -> np.ndarray:
-        if len(speech) == 0:
-            return speech
-        return (speech - self._normaliser.offsets[self._group]) / self._normaliser.scales[
-            self._group
-        ]
+        return self._normaliser.apply(speech, self._group) if len(speech) else speech
 
     @property
     def latency_s(self) -> float:

@@ -15,7 +15,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hmjax.agent.options import FPS, SpeakError, check_text
+from hmjax.agent.api import _spoken
+from hmjax.agent.options import FPS, check_text
 from hmjax.stream.api import HeadMotionStream, StreamError
 
 __all__ = ["SpokenChunk", "speak_stream", "spoken_audio"]
@@ -39,12 +40,7 @@ class SpokenChunk(NamedTuple):
 
 def spoken_audio(text: str, voice) -> tuple[np.ndarray, int]:
     """``text`` spoken by ``voice`` (a :class:`~hmjax.tts.voices.Voice`) as int16 samples."""
-    from hmjax.tts import TTSError, synthesize
-
-    try:
-        waveform, sample_rate, _ = synthesize(check_text(text), voice.name, voice.backend)
-    except TTSError as err:
-        raise SpeakError(f"TTS ({voice.label}): {err}") from None
+    waveform, sample_rate = _spoken(check_text(text), voice)
     pcm = np.round(np.clip(waveform, -1.0, 1.0 - 2.0**-15) * 32768.0).astype(np.int16)
     return pcm, int(sample_rate)
 
