@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.hmjax-installed
 PYTEST_ARGS ?=
 
-.PHONY: setup demo test test-fast bench bench-quick bench-features bench-protocol bench-stream \
+.PHONY: setup demo test test-fast bench bench-quick bench-features bench-protocol bench-stream bench-serve serve \
 	lint clean notebooks notebooks-small notebooks-strip
 
 $(STAMP): pyproject.toml constraints.txt
@@ -18,6 +18,10 @@ setup: $(STAMP)
 
 demo: $(STAMP)
 	$(VENV)/bin/hmjax demo
+
+# The service and its page at http://127.0.0.1:8765/ (Ctrl-C stops it); SERVE_ARGS: options.
+serve: $(STAMP)
+	$(VENV)/bin/hmjax serve $(SERVE_ARGS)
 
 CORE_TESTS := tests/test_inference.py tests/test_em.py tests/test_vq.py tests/test_batching.py \
 	tests/test_synthesis.py tests/test_io.py tests/test_adapt.py tests/test_unconstrained.py
@@ -45,6 +49,9 @@ bench-protocol: $(STAMP)
 
 bench-stream: $(STAMP)
 	$(PY) benchmarks/stream_speed.py
+
+bench-serve: $(STAMP)
+	$(PY) benchmarks/serve_load.py
 
 # Notebooks are committed without outputs; executed copies go to outputs/notebooks/.
 notebooks: $(STAMP)

@@ -70,7 +70,7 @@ def default_model(
             warn(f"hmjax speak: cached model {path} is unreadable ({problem}); rebuilding")
         else:
             log(
-                f"hmjax speak: no model for voice {voice.label} yet: training one once on the "
+                f"hmjax: no model for voice {voice.label} yet: training one once on the "
                 f"SIMULATED demo corpus ({minutes:g} min of audio; a few minutes) and caching "
                 f"it in {path.parent} (set HMJAX_CACHE_DIR to move the cache)"
             )

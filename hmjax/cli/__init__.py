@@ -32,6 +32,11 @@ COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
         "hmjax.cli.speak",
         "speak text with a TTS voice: wav, head motion (npz, BVH), mp4",
     ),
+    (
+        ("serve",),
+        "hmjax.cli.serve",
+        "serve head motion (HTTP, WebSockets) and a page with a live 3-D head",
+    ),
     (("study", "build"), "hmjax.cli.study:build", "make the perceptual study's videos and page"),
     (("study", "serve"), "hmjax.cli.study:serve", "serve the rating page on 127.0.0.1"),
     (

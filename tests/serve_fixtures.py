@@ -1,0 +1,81 @@
+"""A real ``hmjax serve`` on a free loopback port, serving a small TTS model, and clients."""
+
+from __future__ import annotations
+
+import json
+import urllib.error
+import urllib.request
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+from optional_tools import require_tts_wheels
+from speak_fixtures import train_female_model
+
+from hmjax.serve import ServeConfig, Server
+
+
+@pytest.fixture(scope="session")
+def serve_model(tmp_path_factory) -> Path:
+    """A 4-state speak model of the ``female`` voice (espeak:en-us+f3)."""
+    require_tts_wheels()
+    return train_female_model(tmp_path_factory.mktemp("serve-model") / "C-test.npz")
+
+
+@contextmanager
+def running_server(model: Path, **options):
+    """A :class:`hmjax.serve.Server` of ``model`` on 127.0.0.1 (``options``: more
+    :class:`~hmjax.serve.ServeConfig` fields); ``.url`` is ``http://127.0.0.1:PORT``."""
+    config = ServeConfig(port=0, voices=(), models=(str(model),), **options)
+    with Server(config) as server:
+        yield server
+
+
+def http(url: str, body=None, *, raw: bytes | None = None, method: str | None = None,
+         headers: dict | None = None):  # fmt: skip
+    """``(status, parsed JSON or bytes, headers)`` of one request (errors included)."""
+    data = raw if raw is not None else (None if body is None else json.dumps(body).encode())
+    request = urllib.request.Request(url, data=data, method=method, headers=headers or {})
+    if data is not None and "Content-Type" not in (headers or {}):
+        request.add_header("Content-Type", "application/json")
+    try:
+        with urllib.request.urlopen(request, timeout=60) as response:
+            status, payload, hdrs = response.status, response.read(), response.headers
+    except urllib.error.HTTPError as err:
+        status, payload, hdrs = err.code, err.read(), err.headers
+    if hdrs.get("Content-Type", "").startswith("application/json"):
+        return status, json.loads(payload), hdrs
+    return status, payload, hdrs
+
+
+def ws_url(server, path: str) -> str:
+    return server.url.replace("http://", "ws://", 1) + path
+
+
+def connect(server, path: str, **options):
+    """A sync ``websockets`` client of ``path`` on ``server`` (no message size limit)."""
+    from websockets.sync.client import connect as ws_connect
+
+    return ws_connect(ws_url(server, path), max_size=None, open_timeout=30, **options)
+
+
+def drain(ws, timeout: float = 60) -> tuple[list, int | None, str]:
+    """Every message until the server closes: ``(messages, close code, close reason)``;
+    JSON text is parsed, binary kept as bytes."""
+    from websockets.exceptions import ConnectionClosed
+
+    messages = []
+    try:
+        while True:
+            m = ws.recv(timeout=timeout)
+            messages.append(json.loads(m) if isinstance(m, str) else m)
+    except ConnectionClosed:
+        pass
+    return messages, ws.close_code, ws.close_reason
+
+
+def frames_of(messages) -> tuple[list[float], list[list[float]]]:
+    """``(t0 of each frames message, all angle rows)``."""
+    t0 = [m["t0"] for m in messages if isinstance(m, dict) and "angles" in m]
+    rows = [r for m in messages if isinstance(m, dict) and "angles" in m for r in m["angles"]]
+    return t0, rows
