@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import json
-import urllib.error
-import urllib.request
 from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
 from optional_tools import require_tts_wheels
 from speak_fixtures import train_female_model
+from study_fixtures import request
 
 from hmjax.serve import ServeConfig, Server
 
@@ -31,21 +30,9 @@ def running_server(model: Path, **options):
         yield server
 
 
-def http(url: str, body=None, *, raw: bytes | None = None, method: str | None = None,
-         headers: dict | None = None):  # fmt: skip
-    """``(status, parsed JSON or bytes, headers)`` of one request (errors included)."""
-    data = raw if raw is not None else (None if body is None else json.dumps(body).encode())
-    request = urllib.request.Request(url, data=data, method=method, headers=headers or {})
-    if data is not None and "Content-Type" not in (headers or {}):
-        request.add_header("Content-Type", "application/json")
-    try:
-        with urllib.request.urlopen(request, timeout=60) as response:
-            status, payload, hdrs = response.status, response.read(), response.headers
-    except urllib.error.HTTPError as err:
-        status, payload, hdrs = err.code, err.read(), err.headers
-    if hdrs.get("Content-Type", "").startswith("application/json"):
-        return status, json.loads(payload), hdrs
-    return status, payload, hdrs
+def http(url: str, body=None, **options):
+    """One request (:func:`study_fixtures.request`, with a longer timeout for TTS)."""
+    return request(url, body, **{"timeout": 60, **options})
 
 
 def ws_url(server, path: str) -> str:

@@ -69,14 +69,15 @@ def serving(study_dir: Path, ratings: Path, per_rater: int, seed: int | None = 0
 
 
 def request(url: str, body=None, *, raw: bytes | None = None, method: str | None = None,
-            headers: dict | None = None):  # fmt: skip
-    """``(status, parsed JSON or bytes, headers)`` of one request (errors included)."""
+            headers: dict | None = None, timeout: float = 10):  # fmt: skip
+    """``(status, parsed JSON or bytes, headers)`` of one request (errors included); a body
+    is sent as JSON unless ``headers`` name another Content-Type."""
     data = raw if raw is not None else (None if body is None else json.dumps(body).encode())
     req = urllib.request.Request(url, data=data, method=method, headers=headers or {})
-    if data is not None:
+    if data is not None and not req.has_header("Content-type"):
         req.add_header("Content-Type", "application/json")
     try:
-        with urllib.request.urlopen(req, timeout=10) as response:
+        with urllib.request.urlopen(req, timeout=timeout) as response:
             status, payload, hdrs = response.status, response.read(), response.headers
     except urllib.error.HTTPError as err:
         status, payload, hdrs = err.code, err.read(), err.headers

@@ -296,3 +296,13 @@ def test_readme_python_client_streams_a_wav(server, speech, tmp_path):
     times = [float(x.split()[0]) for x in lines[1:-1]]
     assert len(times) == frame_count(len(pcm), rate)
     np.testing.assert_allclose(times, np.arange(len(times)) / 120, atol=1e-3)
+
+
+def test_cli_names_a_bad_model_file(tmp_path):
+    bad = tmp_path / "broken.npz"
+    bad.write_bytes(b"not a model")
+    for path in (bad, tmp_path / "missing.npz"):
+        proc = _cli("--model", str(path), "--port", "0", "--quiet")
+        out, err = proc.communicate(timeout=120)
+        assert proc.returncode == 2, err
+        assert "hmjax serve: error:" in err and path.name in err

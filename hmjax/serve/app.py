@@ -106,7 +106,12 @@ class _Guard:
         elif (origin := _origin_allowed(scope, self.cors)) is not None:
             problem, status = f"forbidden: origin {origin} is not allowed (see --cors)", 403
         if problem is None:
-            if in_query and scope["type"] == "http" and scope["path"] == "/":
+            if (
+                in_query
+                and self.token is not None
+                and scope["type"] == "http"
+                and (scope["path"] == "/")
+            ):
                 send = _with_cookie(send, self.token)
             return await self.app(scope, receive, send)
         if scope["type"] == "http":
@@ -184,14 +189,14 @@ class RemoteStream:
         _, data = await self.worker.call("push", pcm.tobytes(), sid=self.sid, rate=self.sample_rate)
         out = angles(data)
         self.samples_in += len(pcm)
-        if last:
-            out = np.concatenate([out, await self.flush()])
         self.frames_out += len(out)
-        return out
+        return np.concatenate([out, await self.flush()]) if last else out
 
     async def flush(self) -> np.ndarray:
         self.open = False
-        return angles((await self.worker.call("flush", sid=self.sid))[1])
+        out = angles((await self.worker.call("flush", sid=self.sid))[1])
+        self.frames_out += len(out)
+        return out
 
     async def set_expressiveness(self, value: float) -> None:
         await self.worker.call("set", sid=self.sid, expressiveness=value)
@@ -356,14 +361,19 @@ class Service:
         """Work through the client's messages in order. PCM that queued up while the last
         push ran goes out in one push (the frames do not depend on the chunking), so a
         server that falls behind catches up instead of queueing for ever."""
+        held = None  # a message taken while gathering PCM, to handle next
         while True:
-            item, arrived = await inbox.get()
+            item, arrived = held or await inbox.get()
+            held = None
             if isinstance(item, BaseException):
                 raise item
             if "bytes" in item:
                 pieces, times = [s.pcm(item["bytes"])], [arrived]
-                while not inbox.empty() and "bytes" in inbox._queue[0][0]:
+                while not inbox.empty():
                     more, when = inbox.get_nowait()
+                    if not isinstance(more, dict) or "bytes" not in more:
+                        held = more, when
+                        break
                     pieces.append(s.pcm(more["bytes"]))
                     times.append(when)
                 pcm = np.concatenate(pieces)
@@ -376,9 +386,7 @@ class Service:
                 await stream.set_expressiveness(_expressiveness(control))
             if control.get("end") is True:
                 t0 = stream.frames_out / FPS
-                out = await stream.flush()
-                stream.frames_out += len(out)
-                await s.frames(t0, out)
+                await s.frames(t0, await stream.flush())
                 await s.end(stream)
                 return
 
