@@ -15,7 +15,8 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 BINARY_SUFFIXES = {".png", ".jpg", ".jpeg", ".gif", ".pdf", ".wav", ".mp4", ".npz", ".npy"}
 BINARY_SUFFIXES |= {".parquet", ".zip", ".gz", ".ico", ".woff", ".woff2", ".ttf"}
-TABS_ALLOWED = {"Makefile"}  # make recipes must start with a TAB
+# make recipes must start with a TAB; the vendored three.js keeps its GLSL shaders' TABs
+TABS_ALLOWED = {"Makefile", "three.min.js"}
 CORE = ROOT / "hmjax"  # the flat core modules: hmjax/*.py
 
 
