@@ -12,7 +12,6 @@ import asyncio
 import itertools
 import json
 import logging
-import os
 import sys
 
 import numpy as np
@@ -27,20 +26,6 @@ __all__ = ["Worker", "WorkerError", "WorkerPool"]
 log = logging.getLogger("hmjax.serve")
 #: Seconds a worker may take to load and compile its models.
 START_TIMEOUT_S = 600.0
-
-
-def worker_env() -> dict[str, str]:
-    """The environment of a worker: one compute thread each (XLA, BLAS, OpenMP), since the
-    workers already share the cores between them and idle threads only spin."""
-    env = dict(os.environ)
-    flags = env.get("XLA_FLAGS", "")
-    for flag in ("--xla_cpu_multi_thread_eigen=false", "intra_op_parallelism_threads=1"):
-        if flag.split("=")[0] not in flags:
-            flags = f"{flags} {flag}".strip()
-    env["XLA_FLAGS"] = flags
-    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        env.setdefault(name, "1")
-    return env
 
 
 class Worker:
@@ -61,7 +46,7 @@ class Worker:
         """Start the process and wait until its models are warm; the seconds it took."""
         self.process = await asyncio.create_subprocess_exec(
             sys.executable, "-m", "hmjax.serve.worker",
-            stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE, env=worker_env(),
+            stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE,
         )  # fmt: skip
         self.process.stdin.write(frame({"models": self.models, "warm_lags": self.warm_lags}))
         await self.process.stdin.drain()
