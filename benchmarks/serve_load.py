@@ -56,6 +56,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import math
 import os
 import platform
 import re
@@ -290,8 +291,6 @@ class RoundStats:
     """The numbers of one round (or of several, pooled)."""
 
     def __init__(self, results: list[StreamResult], pcm_len, rate, lag, duration):
-        import math
-
         from hmjax.features.prosody import frame_count
 
         expected = frame_count(pcm_len, rate)

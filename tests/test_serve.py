@@ -13,10 +13,12 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 import soundfile as sf
+from jsonschema import Draft202012Validator
 from serve_fixtures import connect, drain, frames_of, http, running_server, serve_model  # noqa: F401
 
 from hmjax.agent import load_speak_model
@@ -64,8 +66,6 @@ def _stream(server, pcm, rate, chunk: int, *, lag_s=0.2, controls=None, **start)
 
 
 def _schema(spec: dict, name: str):
-    from jsonschema import Draft202012Validator
-
     return Draft202012Validator({**spec, "$ref": f"#/components/schemas/{name}"})
 
 
@@ -277,8 +277,6 @@ def test_cli_refuses_a_non_loopback_host_without_a_token(serve_model):  # noqa: 
 
 def test_readme_python_client_streams_a_wav(server, speech, tmp_path):
     """The README's client, run as written, against the server."""
-    from pathlib import Path
-
     readme = (Path(__file__).parents[1] / "README.md").read_text()
     code = readme.split("```python\n# client.py:", 1)[1].split("```", 1)[0]
     pcm, rate = speech

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
+import signal
 import socket
 import threading
 import time
@@ -300,9 +302,6 @@ def test_foreign_origins_are_refused_unless_allowed(guarded, server):
 
 
 def test_a_dead_worker_fails_only_its_streams_and_is_replaced(serve_model, pcm):  # noqa: F811
-    import os
-    import signal
-
     with running_server(serve_model, workers=2, warm_lags=(0.2,)) as s:
         with connect(s, "/v1/stream") as a, connect(s, "/v1/stream") as b:
             for ws in (a, b):

@@ -219,6 +219,7 @@ class Service:
         self.speaking = 0
         self._sids = itertools.count()
         self.startup_error: BaseException | None = None
+        self.on_ready = None  # called once the workers are warm, before requests come in
 
     @contextlib.asynccontextmanager
     async def lifespan(self, app):
@@ -227,6 +228,8 @@ class Service:
         except BaseException as err:
             self.startup_error = err
             raise
+        if self.on_ready is not None:
+            self.on_ready()
         try:
             yield
         finally:

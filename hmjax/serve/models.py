@@ -16,7 +16,7 @@ import numpy as np
 from hmjax.agent.api import _default_models
 from hmjax.agent.model import SpeakModel, load_speak_model
 from hmjax.agent.motion import expressive, head_motion, speech_features
-from hmjax.agent.options import FPS, SpeakError
+from hmjax.agent.options import SpeakError
 from hmjax.serve.config import ServeError
 from hmjax.stream import HeadMotionStream
 from hmjax.stream.speak import spoken_audio
@@ -149,8 +149,3 @@ class ModelRegistry:
     def model_files(self) -> list[str]:
         """The model file of every served voice (what a worker process loads)."""
         return [str(s.model.path) for s in self.served.values()]
-
-
-def frames_message(t0: float, angles: np.ndarray) -> dict:
-    """A frames message: ``{"t0", "fps", "angles"}``, angles rounded to 1e-4 degrees."""
-    return {"t0": round(float(t0), 6), "fps": FPS, "angles": np.round(angles, 4).tolist()}

@@ -52,7 +52,6 @@ from starlette.websockets import WebSocketDisconnect, WebSocketState
 
 from hmjax.agent.options import FPS, SpeakError
 from hmjax.errors import BadInputError
-from hmjax.serve.models import frames_message
 from hmjax.stream import StreamError
 
 log = logging.getLogger("hmjax.serve")
@@ -111,6 +110,11 @@ def reason(message: str) -> str:
     if len(data) <= MAX_REASON_BYTES:
         return message
     return data[: MAX_REASON_BYTES - 3].decode(errors="ignore") + "..."
+
+
+def frames_message(t0: float, angles: np.ndarray) -> dict:
+    """A frames message: ``{"t0", "fps", "angles"}``, angles rounded to 1e-4 degrees."""
+    return {"t0": round(float(t0), 6), "fps": FPS, "angles": np.round(angles, 4).tolist()}
 
 
 def error(code: int, message: str) -> dict:

@@ -154,16 +154,13 @@ def serve(config: ServeConfig, *, progress: bool = True, log=None) -> int:
     server = Server(config, progress=progress, log=log, log_level="info")
     service = server.app.state.service
 
-    @contextlib.asynccontextmanager
-    async def announced(app):
-        async with service.lifespan(app):
-            log(f"hmjax serve: {config.workers} worker(s) warm in {service.pool.warm_s:.1f} s")
-            log(f"hmjax serve: {server.url}/ (voices: {', '.join(server.registry.voices())})")
-            if config.token is not None:
-                log(f"hmjax serve: the page: {server.url}/?token=<your token>")
-            yield
+    def announce():
+        log(f"hmjax serve: {config.workers} worker(s) warm in {service.pool.warm_s:.1f} s")
+        log(f"hmjax serve: {server.url}/ (voices: {', '.join(server.registry.voices())})")
+        if config.token is not None:
+            log(f"hmjax serve: the page: {server.url}/?token=<your token>")
 
-    server.app.router.lifespan_context = announced
+    service.on_ready = announce
     try:
         server._server.run(sockets=server._listen())
     finally:

@@ -31,8 +31,10 @@ import traceback
 
 import numpy as np
 
+from hmjax.serve.models import ModelRegistry, speak_arrays
 from hmjax.serve.protocol import CLIENT_ERRORS, INVALID
 from hmjax.serve.wire import frame, read_frame
+from hmjax.stream.speak import spoken_audio
 
 
 class _Ops:
@@ -68,14 +70,10 @@ class _Ops:
         return {}, b""
 
     def tts(self, voice, text):
-        from hmjax.stream.speak import spoken_audio
-
         pcm, rate = spoken_audio(text, self.registry.resolve(voice).voice)
         return {"rate": rate}, pcm.astype("<i2").tobytes()
 
     def speak(self, voice, text, expressiveness):
-        from hmjax.serve.models import speak_arrays
-
         pcm, rate, angles = speak_arrays(self.registry.resolve(voice), text, expressiveness)
         data = pcm.astype("<i2").tobytes() + angles.astype("<f4").tobytes()
         return {"rate": rate, "samples": len(pcm)}, data
@@ -89,8 +87,6 @@ def main() -> int:
     first = read_frame(requests)
     if first is None:
         return 0
-    from hmjax.serve.models import ModelRegistry
-
     try:
         registry = ModelRegistry((), first[0]["models"], progress=False, log=None)
         warm_s = registry.warm(first[0]["warm_lags"])
