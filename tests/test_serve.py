@@ -133,7 +133,7 @@ def test_speak_errors_are_json_and_match_the_document(server):
     status, answer, _ = http(
         server.url + "/v1/speak", raw=b'{"text": "hi"}', headers={"Content-Type": "text/plain"}
     )
-    assert status == 400 and "application/json" in answer["error"]
+    assert status == 415 and "application/json" in answer["error"]
     status, _, _ = http(server.url + "/v1/speak")  # GET
     assert status == 405
 

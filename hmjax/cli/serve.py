@@ -20,6 +20,8 @@ _LIMITS = [
     ("--max-text", "max_text_chars", int, "longest text to speak, in characters"),
     ("--max-message-bytes", "max_message_bytes", int, "largest WebSocket message in bytes"),
     ("--idle", "idle_s", float, "seconds a stream may wait for the client"),
+    ("--header-timeout", "header_s", float, "seconds a client has to send a request's headers"),
+    ("--body-timeout", "body_s", float, "seconds a client has to send a request's body"),
 ]
 
 
@@ -62,6 +64,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="ORIGIN",
         help="allow browser pages from ORIGIN (e.g. https://example.org); repeatable",
     )
+    parser.add_argument(
+        "--allow-host",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="a host name the server answers to besides the address it is bound to, "
+        "localhost, 127.0.0.1 and [::1] (other Host headers get 421: DNS rebinding); "
+        "repeatable",
+    )
     defaults = Limits()
     for flag, name, kind, what in _LIMITS:
         value = getattr(defaults, name)
@@ -90,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
             models=tuple(args.model),
             token=args.token or None,
             cors=tuple(args.cors),
+            allow_hosts=tuple(args.allow_host),
             limits=limits,
             **({"workers": args.workers} if args.workers is not None else {}),
         )

@@ -7,7 +7,10 @@ the close codes are in :mod:`hmjax.serve.protocol`.
 
 Compute (TTS, Praat, the smoother) runs in worker processes (:mod:`hmjax.serve.pool`),
 so the event loop only moves messages; each stream's steps run one after another, in
-order, in the worker that holds it.
+order, in the worker that holds it. Who may call is decided before any route, by
+:mod:`hmjax.serve.guard`; every message from a client is parsed by
+:mod:`hmjax.serve.client_json`; every error answers JSON (``{"error"}``), the not-found and
+wrong-method answers of the router and the static files included.
 """
 
 from __future__ import annotations
@@ -17,18 +20,15 @@ import base64
 import contextlib
 import io
 import itertools
-import json
 import math
 import numbers
-import secrets
 import time
-from http.cookies import SimpleCookie
 from pathlib import Path
-from urllib.parse import parse_qs
 
 import numpy as np
 import soundfile as sf
 from starlette.applications import Starlette
+from starlette.exceptions import HTTPException
 from starlette.middleware import Middleware
 from starlette.middleware.cors import CORSMiddleware
 from starlette.requests import Request
@@ -37,102 +37,30 @@ from starlette.routing import Mount, Route, WebSocketRoute
 from starlette.staticfiles import StaticFiles
 from starlette.websockets import WebSocket
 
-from hmjax.agent.options import FPS, MAX_EXPRESSIVENESS, check_expressiveness
+from hmjax.agent.options import FPS, MAX_EXPRESSIVENESS
 from hmjax.errors import BadInputError
 from hmjax.features.prosody import check_rate
 from hmjax.serve import protocol as p
+from hmjax.serve.client_json import loads
 from hmjax.serve.config import ServeConfig
+from hmjax.serve.errors import (
+    CLIENT_ERRORS,
+    RequestError,
+    TimedOut,
+    TooBig,
+    Unsupported,
+    UnsupportedMedia,
+    WorkerError,
+    http_status,
+)
+from hmjax.serve.guard import Guard
 from hmjax.serve.models import ModelRegistry, Served
 from hmjax.serve.openapi import openapi_spec
 from hmjax.serve.pool import Worker, WorkerPool, angles
-from hmjax.serve.protocol import WorkerError
 
 __all__ = ["make_app"]
 
 STATIC = Path(__file__).with_name("static")
-
-
-# --- auth and origin checks (plain ASGI middleware: every request and WebSocket)
-
-
-def _token_of(scope) -> tuple[str | None, bool]:
-    """The token a request carries (header, query, cookie) and whether it came in the query."""
-    headers = dict(scope.get("headers") or [])
-    auth = headers.get(b"authorization", b"").decode("latin-1")
-    if auth[:7].lower() == "bearer ":
-        return auth[7:].strip(), False
-    query = parse_qs(scope.get("query_string", b"").decode("latin-1"))
-    if query.get("token"):
-        return query["token"][-1], True
-    cookie = SimpleCookie()
-    try:
-        cookie.load(headers.get(b"cookie", b"").decode("latin-1"))
-    except Exception:
-        return None, False
-    return (cookie[p.COOKIE].value if p.COOKIE in cookie else None), False
-
-
-def _origin_allowed(scope, cors: tuple[str, ...]) -> str | None:
-    """``None`` if the request's Origin (if any) is this server or an allowed origin, else
-    the origin. Non-browser clients send no Origin."""
-    headers = dict(scope.get("headers") or [])
-    origin = headers.get(b"origin", b"").decode("latin-1")
-    if not origin or "*" in cors or origin in cors:
-        return None
-    host = headers.get(b"host", b"").decode("latin-1")
-    return None if origin.split("://", 1)[-1] == host else origin
-
-
-class _Guard:
-    """Token (when the server has one) and Origin checks before any route runs."""
-
-    def __init__(self, app, token: str | None, cors: tuple[str, ...]):
-        self.app, self.token, self.cors = app, token, cors
-
-    async def __call__(self, scope, receive, send):
-        if scope["type"] not in ("http", "websocket"):
-            return await self.app(scope, receive, send)
-        problem, status, code = None, 401, p.UNAUTHORIZED
-        given, in_query = _token_of(scope)
-        if self.token is not None and not (
-            given is not None and secrets.compare_digest(given.encode(), self.token.encode())
-        ):
-            problem = "unauthorized: " + (
-                "wrong token"
-                if given
-                else "this server needs a token (Authorization: Bearer "
-                "TOKEN, ?token=TOKEN or the page's cookie)"
-            )
-        elif (origin := _origin_allowed(scope, self.cors)) is not None:
-            problem, status = f"forbidden: origin {origin} is not allowed (see --cors)", 403
-        if problem is None:
-            if (
-                in_query
-                and self.token is not None
-                and scope["type"] == "http"
-                and (scope["path"] == "/")
-            ):
-                send = _with_cookie(send, self.token)
-            return await self.app(scope, receive, send)
-        if scope["type"] == "http":
-            headers = {"WWW-Authenticate": "Bearer"} if status == 401 else {}
-            return await JSONResponse({"error": problem}, status, headers)(scope, receive, send)
-        await receive()  # websocket.connect
-        await send({"type": "websocket.accept"})
-        await send({"type": "websocket.send", "text": json.dumps(p.error(code, problem))})
-        await send({"type": "websocket.close", "code": code, "reason": p.reason(problem)})
-
-
-def _with_cookie(send, token: str):
-    """``send`` that adds the token cookie to the response (the page's own requests)."""
-    cookie = f"{p.COOKIE}={token}; HttpOnly; SameSite=Strict; Path=/".encode()
-
-    async def wrapped(message):
-        if message["type"] == "http.response.start":
-            message = {**message, "headers": [*message.get("headers", []), (b"set-cookie", cookie)]}
-        await send(message)
-
-    return wrapped
 
 
 # --- request values
@@ -141,28 +69,28 @@ def _with_cookie(send, token: str):
 def _fields(message: dict, allowed: set[str], required: set[str] = frozenset()) -> dict:
     unknown = sorted(set(message) - allowed)
     if unknown:
-        raise p.RequestError(f"unknown field(s) {unknown}; allowed: {sorted(allowed)}")
+        raise RequestError(f"unknown field(s) {unknown}; allowed: {sorted(allowed)}")
     missing = sorted(required - set(message))
     if missing:
-        raise p.RequestError(f"missing field(s) {missing}")
+        raise RequestError(f"missing field(s) {missing}")
     return message
 
 
 def _number(message: dict, name: str, default: float, low: float, high: float) -> float:
     value = message.get(name, default)
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise p.RequestError(f"{name} must be a number, got {value!r}")
+        raise RequestError(f"{name} must be a number, got {value!r}")
     if not low <= value <= high:
-        raise p.RequestError(f"{name} must be in [{low:g}, {high:g}], got {value:g}")
+        raise RequestError(f"{name} must be in [{low:g}, {high:g}], got {value:g}")
     return float(value)
 
 
 def _text(message: dict, limit: int) -> str:
     text = message.get("text")
     if not isinstance(text, str):
-        raise p.RequestError(f"text must be a string, got {type(text).__name__}")
+        raise RequestError(f"text must be a string, got {type(text).__name__}")
     if len(text) > limit:
-        raise p.TooBig(f"text of {len(text)} characters is over the limit of {limit}")
+        raise TooBig(f"text of {len(text)} characters is over the limit of {limit}")
     return text
 
 
@@ -205,7 +133,7 @@ class RemoteStream:
         self.worker.streams -= 1
         if self.open and self.worker.alive:
             self.open = False
-            with contextlib.suppress(p.RequestError, WorkerError):
+            with contextlib.suppress(RequestError, WorkerError):
                 await self.worker.call("close", sid=self.sid)
 
 
@@ -214,7 +142,9 @@ class Service:
 
     def __init__(self, registry: ModelRegistry, config: ServeConfig):
         self.registry, self.limits = registry, config.limits
-        self.pool = WorkerPool(registry.model_files(), config.warm_lags, config.workers)
+        self.pool = WorkerPool(
+            registry.model_files(), config.warm_lags, config.workers, config.restart_s
+        )
         self.streams = 0
         self.speaking = 0
         self._sids = itertools.count()
@@ -259,65 +189,73 @@ class Service:
         return FileResponse(STATIC / "index.html", headers={"Cache-Control": "no-cache"})
 
     async def healthz(self, request: Request) -> Response:
-        return JSONResponse(
-            {
-                "status": "ok",
-                "models": self.registry.describe(),
-                "default_voice": self.registry.default_voice,
-                "streams": self.streams,
-                "workers": self.pool.describe(),
-                "limits": self.limits.as_dict(),
-            }
-        )
+        """``ok`` (200) while every worker is ready, ``degraded`` (503) while any is
+        missing (dead, starting again, or waiting to)."""
+        complete = self.pool.complete
+        body = {
+            "status": "ok" if complete else "degraded",
+            "models": self.registry.describe(),
+            "default_voice": self.registry.default_voice,
+            "streams": self.streams,
+            "workers": self.pool.describe(),
+            "restarts": self.pool.restarts,
+            "limits": self.limits.as_dict(),
+        }
+        return JSONResponse(body, 200 if complete else 503)
 
     async def openapi(self, request: Request) -> Response:
         return JSONResponse(openapi_spec(self.limits, self.registry.voices()))
 
     async def _json_body(self, request: Request) -> dict:
+        """The body, read within ``body_s`` and ``max_body_bytes``, as a JSON object."""
+        media = request.headers.get("content-type", "").split(";")
+        if media[0].strip().lower() != "application/json" or any(
+            k.strip().lower() == "charset" and v.strip().strip('"').lower() != "utf-8"
+            for k, _, v in (param.partition("=") for param in media[1:])
+        ):
+            raise UnsupportedMedia("send the request as Content-Type: application/json (UTF-8)")
         limit = self.limits.max_body_bytes
         declared = request.headers.get("content-length")
         if declared is not None and (not declared.isdigit() or int(declared) > limit):
-            raise p.TooBig(f"request body over {limit} bytes")
+            raise TooBig(f"request body over {limit} bytes")
         body = bytearray()
-        async for piece in request.stream():
-            body += piece
-            if len(body) > limit:
-                raise p.TooBig(f"request body over {limit} bytes")
-        if not request.headers.get("content-type", "").startswith("application/json"):
-            raise p.RequestError("send the request as Content-Type: application/json", True)
         try:
-            message = json.loads(body)
-        except ValueError as err:
-            raise p.RequestError(f"the body is not JSON ({err})", True) from None
+            async with asyncio.timeout(self.limits.body_s):
+                async for piece in request.stream():
+                    body += piece
+                    if len(body) > limit:
+                        raise TooBig(f"request body over {limit} bytes")
+        except TimeoutError:
+            raise TimedOut(
+                f"request timeout: the body did not arrive within {self.limits.body_s:g} s"
+            ) from None
+        client = request.client
+        source = f"POST {request.url.path} from " + (f"{client[0]}:{client[1]}" if client else "?")
+        message = loads(bytes(body), "the request", source)
         if not isinstance(message, dict):
-            raise p.RequestError("the body must be a JSON object", True)
+            raise RequestError("the body must be a JSON object", True)
         return message
 
     async def speak(self, request: Request) -> Response:
-        if self.speaking >= self.limits.max_speak_requests:
-            return JSONResponse(
-                {"error": f"busy: {self.speaking} speak requests in progress; retry shortly"},
-                503,
-                {"Retry-After": "1"},
-            )
-        self.speaking += 1
+        """``POST /v1/speak``; a slot of ``max_speak_requests`` is taken only once the
+        body is in and valid, so slow or bad clients hold none."""
         try:
             message = _fields(await self._json_body(request), p.SPEAK_FIELDS, {"text"})
             text = _text(message, self.limits.max_text_chars)
             served = self.registry.resolve(message.get("voice"))
-            e = check_expressiveness(message.get("expressiveness", 1.0))
-            header, data = await self.pool.pick().call(
-                "speak", voice=served.voice.label, text=text, expressiveness=e
-            )
-        except p.TooBig as err:
-            return JSONResponse({"error": str(err)}, 413)
-        except p.CLIENT_ERRORS as err:
-            if getattr(err, "code", None) == p.TRY_AGAIN:
-                return JSONResponse({"error": str(err)}, 503, {"Retry-After": "1"})
-            status = 400 if isinstance(err, p.RequestError) and err.malformed else 422
-            return JSONResponse({"error": str(err)}, status)
-        finally:
-            self.speaking -= 1
+            e = _expressiveness(message)
+            if self.speaking >= self.limits.max_speak_requests:
+                busy = f"busy: {self.speaking} speak requests in progress; retry shortly"
+                return JSONResponse({"error": busy}, 503, {"Retry-After": "1"})
+            self.speaking += 1
+            try:
+                header, data = await self.pool.pick().call(
+                    "speak", voice=served.voice.label, text=text, expressiveness=e
+                )
+            finally:
+                self.speaking -= 1
+        except CLIENT_ERRORS as err:
+            return _error_response(err)
         rate, n = header["rate"], header["samples"]
         pcm = np.frombuffer(data[: 2 * n], "<i2")
         motion = angles(data[2 * n :])
@@ -400,7 +338,7 @@ class Service:
         chunk_s = _number(start, "chunk_ms", 100.0, 10.0, 1000.0) / 1000.0
         pace = start.get("pace", False)
         if not isinstance(pace, bool):
-            raise p.RequestError(f"pace must be true or false, got {pace!r}")
+            raise RequestError(f"pace must be true or false, got {pace!r}")
         options = self._options(start)
         header, data = await self.pool.pick().call("tts", voice=served.voice.label, text=text)
         pcm, rate = np.frombuffer(data, "<i2"), header["rate"]
@@ -436,7 +374,7 @@ class Service:
             while True:
                 message = await s.receive(idle=False)
                 if "bytes" in message:
-                    raise p.Unsupported("this stream takes no audio: send JSON controls only")
+                    raise Unsupported("this stream takes no audio: send JSON controls only")
                 control = s.control(message["text"])
                 if "expressiveness" in control:
                     await stream.set_expressiveness(_expressiveness(control))
@@ -473,16 +411,37 @@ def _sample_rate(value) -> int:
     try:
         rate = check_rate(value)
     except BadInputError as err:
-        raise p.RequestError(err.reason) from None
+        raise RequestError(err.reason) from None
     if rate > p.MAX_SAMPLE_RATE:
-        raise p.RequestError(
+        raise RequestError(
             f"sample rate {rate} Hz is over the {p.MAX_SAMPLE_RATE} Hz this server takes"
         )
     return rate
 
 
-def make_app(registry: ModelRegistry, config: ServeConfig) -> Starlette:
-    """The Starlette app serving ``registry`` under ``config``'s token, origins and limits."""
+def _error_response(err: Exception) -> JSONResponse:
+    """A client error as its JSON answer (Retry-After on 503, connection closed on 408)."""
+    status = http_status(err)
+    headers = {"Retry-After": "1"} if status == 503 else {}
+    if status == 408:
+        headers["Connection"] = "close"  # the rest of the body may still be on its way
+    return JSONResponse({"error": str(err)}, status, headers)
+
+
+async def _http_error(request: Request, err: HTTPException) -> Response:
+    """The router's and the static files' errors (404, 405) as ``{"error"}``."""
+    message = f"{err.detail.lower()}: {request.method} {request.url.path}"
+    return JSONResponse({"error": message}, err.status_code, err.headers)
+
+
+async def _internal_error(request: Request, err: Exception) -> Response:
+    """A bug, as JSON 500 (the traceback goes to the log)."""
+    return JSONResponse({"error": f"internal error: {type(err).__name__}"}, 500)
+
+
+def make_app(registry: ModelRegistry, config: ServeConfig, port: int | None = None) -> Starlette:
+    """The Starlette app serving ``registry`` under ``config``'s hosts, token, origins and
+    limits; ``port``: the one it listens on (default ``config.port``)."""
     service = Service(registry, config)
     routes = [
         Route("/", service.index),
@@ -493,7 +452,15 @@ def make_app(registry: ModelRegistry, config: ServeConfig) -> Starlette:
         WebSocketRoute("/v1/speak-stream", service.speak_stream),
         Mount("/static", StaticFiles(directory=STATIC), name="static"),
     ]
-    middleware = [Middleware(_Guard, token=config.token, cors=tuple(config.cors))]
+    guard = Middleware(
+        Guard,
+        bound_host=config.host,
+        port=config.port if port is None else port,
+        allow_hosts=config.allow_hosts,
+        token=config.token,
+        cors=config.cors,
+    )
+    middleware = [guard]
     if config.cors:
         middleware.insert(
             0,
@@ -504,6 +471,9 @@ def make_app(registry: ModelRegistry, config: ServeConfig) -> Starlette:
                 allow_headers=["Authorization", "Content-Type"],
             ),
         )
-    app = Starlette(routes=routes, middleware=middleware, lifespan=service.lifespan)
+    handlers = {HTTPException: _http_error, Exception: _internal_error}
+    app = Starlette(
+        routes=routes, middleware=middleware, lifespan=service.lifespan, exception_handlers=handlers
+    )
     app.state.service = service
     return app

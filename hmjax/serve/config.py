@@ -9,6 +9,7 @@ from __future__ import annotations
 import ipaddress
 import math
 import os
+import re
 from dataclasses import asdict, dataclass, field
 
 __all__ = ["Limits", "ServeConfig", "ServeError", "is_loopback"]
@@ -33,6 +34,10 @@ class Limits:
         max_speak_requests: ``POST /v1/speak`` requests worked on at once (more: 503).
         idle_s: seconds a stream may wait for the client's next message (then 4408).
         max_lag_s: largest ``lag_s`` a stream may ask for.
+        header_s: seconds a client has, from the connection (or the first byte of its next
+            request), to send a request's headers; then the connection closes after a 408.
+        body_s: seconds a client has, once its headers are in, to send the request's body
+            (then 408). A ``/v1/speak`` takes its slot only once the body is in.
     """
 
     max_message_bytes: int = 1 << 20
@@ -42,6 +47,8 @@ class Limits:
     max_speak_requests: int = 4
     idle_s: float = 30.0
     max_lag_s: float = 2.0
+    header_s: float = 10.0
+    body_s: float = 10.0
 
     def __post_init__(self):
         for name, value in asdict(self).items():
@@ -55,6 +62,17 @@ class Limits:
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+
+_HOST_NAME = re.compile(r"[A-Za-z0-9](?:[A-Za-z0-9.-]*[A-Za-z0-9])?\.?")
+
+
+def _is_ip(host: str) -> bool:
+    try:
+        ipaddress.ip_address(host.removeprefix("[").removesuffix("]"))
+    except ValueError:
+        return False
+    return True
 
 
 def is_loopback(host: str) -> bool:
@@ -80,10 +98,14 @@ class ServeConfig:
             place of that voice's default model.
         token: the shared secret every request must carry (required off loopback).
         cors: origins allowed to call from a browser page served elsewhere; none by default.
+        allow_hosts: host names the server answers to besides the address it is bound to,
+            ``localhost``, ``127.0.0.1`` and ``[::1]`` (:mod:`hmjax.serve.guard`).
         limits: :class:`Limits`.
         warm_lags: ``lag_s`` values whose smoother is compiled and calibrated at start-up.
         workers: compute processes (TTS, feature analysis, smoothing); each holds the
             models and serves its share of the streams. Default: the CPU count, at most 8.
+        restart_s: ``(first, longest)`` wait before starting a worker again after a
+            replacement failed to start; the wait doubles up to ``longest``.
     """
 
     host: str = "127.0.0.1"
@@ -92,9 +114,11 @@ class ServeConfig:
     models: tuple[str, ...] = ()
     token: str | None = None
     cors: tuple[str, ...] = ()
+    allow_hosts: tuple[str, ...] = ()
     limits: Limits = field(default_factory=Limits)
     warm_lags: tuple[float, ...] = (0.1, 0.2)
     workers: int = field(default_factory=lambda: max(1, min(8, os.cpu_count() or 1)))
+    restart_s: tuple[float, float] = (1.0, 30.0)
 
     def __post_init__(self):
         if not isinstance(self.host, str) or not self.host:
@@ -119,6 +143,15 @@ class ServeConfig:
         for origin in self.cors:
             if origin != "*" and not origin.startswith(("http://", "https://")):
                 raise ServeError(f"--cors takes origins like https://example.org, got {origin!r}")
+        for name in self.allow_hosts:
+            if not (isinstance(name, str) and (_HOST_NAME.fullmatch(name) or _is_ip(name))):
+                raise ServeError(
+                    f"--allow-host takes a host name or address without a port, got {name!r}"
+                )
+        first, longest = self.restart_s
+        if not 0 < first <= longest:
+            raise ServeError(f"restart_s must be (first, longest) with 0 < first <= longest, "
+                             f"got {self.restart_s!r}")  # fmt: skip
         if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1:
             raise ServeError(f"workers must be a positive integer, got {self.workers!r}")
         for lag in self.warm_lags:

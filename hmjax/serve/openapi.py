@@ -76,18 +76,41 @@ def openapi_spec(limits: Limits, voices: list[str]) -> dict:
             "name": {"type": "string"},
         },
     }
+    worker = {
+        "type": "object",
+        "required": ["pid", "alive", "state", "streams"],
+        "properties": {
+            "pid": {"type": ["integer", "null"]},
+            "alive": {"type": "boolean"},
+            "state": {"enum": ["starting", "ready", "failed", "dead"]},
+            "streams": {"type": "integer"},
+        },
+    }
     health = {
         "type": "object",
-        "required": ["status", "models", "default_voice", "streams", "limits"],
+        "required": ["status", "models", "default_voice", "streams", "workers", "limits"],
         "properties": {
-            "status": {"const": "ok"},
+            "status": {
+                "enum": ["ok", "degraded"],
+                "description": "degraded (HTTP 503): a compute worker is missing and being "
+                "started again",
+            },
             "models": {"type": "array", "items": {"$ref": "#/components/schemas/Model"}},
             "default_voice": {"type": "string"},
             "streams": {"type": "integer", "description": "WebSocket streams open now"},
+            "workers": {"type": "array", "items": {"$ref": "#/components/schemas/Worker"}},
+            "restarts": {"type": "integer", "description": "replacement workers started"},
             "limits": {"type": "object", "additionalProperties": {"type": "number"}},
         },
     }
     auth = [{"bearer": []}, {"query": []}, {"cookie": []}]
+    health_body = {"application/json": {"schema": {"$ref": "#/components/schemas/Health"}}}
+    guarded = {
+        "401": _error("missing or wrong token"),
+        "403": _error("origin not allowed"),
+        "408": _error(f"the request's headers took over {limits.header_s:g} s"),
+        "421": _error("a Host this server does not answer to"),
+    }
     return {
         "openapi": "3.1.0",
         "info": {
@@ -105,15 +128,9 @@ def openapi_spec(limits: Limits, voices: list[str]) -> dict:
                 "get": {
                     "summary": "the server is up and its models are warm",
                     "responses": {
-                        "200": {
-                            "description": "ok",
-                            "content": {
-                                "application/json": {
-                                    "schema": {"$ref": "#/components/schemas/Health"}
-                                }
-                            },
-                        },
-                        "401": _error("missing or wrong token"),
+                        "200": {"description": "ok: every worker is ready", "content": health_body},
+                        "503": {"description": "degraded", "content": health_body},
+                        **guarded,
                     },
                 }
             },
@@ -137,22 +154,35 @@ def openapi_spec(limits: Limits, voices: list[str]) -> dict:
                                 }
                             },
                         },
-                        "400": _error("not a JSON object"),
-                        "401": _error("missing or wrong token"),
-                        "403": _error("origin not allowed"),
+                        "400": _error(
+                            "not a JSON object: malformed, nested too deeply, a number out of "
+                            "range, NaN, a repeated key"
+                        ),
+                        **guarded,
+                        "408": _error(
+                            f"the headers took over {limits.header_s:g} s or the body over "
+                            f"{limits.body_s:g} s"
+                        ),
                         "413": _error(
                             f"body over {limits.max_body_bytes} bytes or text over "
                             f"{limits.max_text_chars} characters"
                         ),
-                        "422": _error("a value that cannot be used (unknown field or voice, ...)"),
-                        "503": _error(f"{limits.max_speak_requests} requests in progress"),
+                        "415": _error("a body that is not application/json (UTF-8)"),
+                        "422": _error(
+                            "a value that cannot be used (unknown field or voice, text that "
+                            "is not Unicode, ...)"
+                        ),
+                        "503": _error(
+                            f"{limits.max_speak_requests} requests in progress, or no worker "
+                            "running"
+                        ),
                     },
                 }
             },
             "/openapi.json": {
                 "get": {
                     "summary": "this document",
-                    "responses": {"200": {"description": "OpenAPI 3.1"}},
+                    "responses": {"200": {"description": "OpenAPI 3.1"}, **guarded},
                 }
             },
         },
@@ -163,6 +193,7 @@ def openapi_spec(limits: Limits, voices: list[str]) -> dict:
                 "SpeakResponse": speak_response,
                 "Model": model,
                 "Health": health,
+                "Worker": worker,
             },
             "securitySchemes": {
                 "bearer": {"type": "http", "scheme": "bearer"},

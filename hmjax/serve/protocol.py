@@ -29,12 +29,14 @@ and the message (cut to the protocol's 123 bytes) as the reason:
 1000   done (after ``end``)
 1003   a message of the wrong kind: binary where JSON is expected, or text that is
        not a control message where PCM is expected
-1007   a bad value: malformed JSON, an unknown field, a sample rate, lag, voice,
+1007   a bad value: malformed JSON or JSON past the decoder's limits
+       (:mod:`hmjax.serve.client_json`), an unknown field, a sample rate, lag, voice,
        expressiveness or text that cannot be used, PCM of an odd number of bytes
-1008   a missing or wrong token, or an origin not allowed
+1008   a Host this server does not answer to, a missing or wrong token, an origin not
+       allowed (:mod:`hmjax.serve.guard`)
 1009   a message over ``max_message_bytes`` or a text over ``max_text_chars``
 1011   an internal error (logged by the server)
-1013   ``max_streams`` streams are open: try again later
+1013   ``max_streams`` streams are open, or no compute worker is running: try again later
 4408   no message for ``idle_s`` seconds
 =====  =====================================================================
 """
@@ -50,19 +52,26 @@ import traceback
 import numpy as np
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
-from hmjax.agent.options import FPS, SpeakError
-from hmjax.errors import BadInputError
-from hmjax.stream import StreamError
+from hmjax.agent.options import FPS
+from hmjax.serve.client_json import loads
+from hmjax.serve.errors import (
+    CLIENT_ERRORS,
+    INTERNAL,
+    INVALID,
+    NORMAL,
+    TRY_AGAIN,
+    Idle,
+    RequestError,
+    TooBig,
+    Unsupported,
+    WorkerError,
+    reason,
+)
 
 log = logging.getLogger("hmjax.serve")
 
-NORMAL, UNSUPPORTED, INVALID, UNAUTHORIZED = 1000, 1003, 1007, 1008
-TOO_BIG, INTERNAL, TRY_AGAIN, IDLE = 1009, 1011, 1013, 4408
-#: The cookie that carries the token for the page's own requests.
-COOKIE = "hmjax_token"
 #: Highest sample rate a stream takes (its analysis windows grow with the rate).
 MAX_SAMPLE_RATE = 192_000
-MAX_REASON_BYTES = 123
 
 SPEAK_FIELDS = {"text", "voice", "expressiveness"}
 STREAM_FIELDS = {"sample_rate", "voice", "lag_s", "expressiveness"}
@@ -70,46 +79,8 @@ SPEAK_STREAM_FIELDS = {"text", "voice", "lag_s", "expressiveness", "chunk_ms", "
 CONTROL_FIELDS = {"end", "expressiveness"}
 
 
-class RequestError(ValueError):
-    """A request the server cannot use (1007, HTTP 422; ``malformed``: HTTP 400)."""
-
-    code = INVALID
-
-    def __init__(self, message: str, malformed: bool = False):
-        super().__init__(message)
-        self.malformed = malformed
-
-
-class TooBig(RequestError):
-    code = TOO_BIG
-
-
-class Unsupported(RequestError):
-    code = UNSUPPORTED
-
-
-class Idle(RequestError):
-    code = IDLE
-
-
-class WorkerError(RuntimeError):
-    """A compute worker failed (an internal error) or died (1011)."""
-
-
 class _Gone(Exception):
     """The client went away."""
-
-
-#: What a client may do wrong: its message goes back to it.
-CLIENT_ERRORS = (SpeakError, StreamError, BadInputError, RequestError)
-
-
-def reason(message: str) -> str:
-    """``message`` cut to fit a close frame's reason (123 bytes of UTF-8)."""
-    data = message.encode()
-    if len(data) <= MAX_REASON_BYTES:
-        return message
-    return data[: MAX_REASON_BYTES - 3].decode(errors="ignore") + "..."
 
 
 def frames_message(t0: float, angles: np.ndarray) -> dict:
@@ -139,13 +110,6 @@ def ready(served, info: dict, **extra) -> dict:
     return message
 
 
-def _json(text: str, what: str):
-    try:
-        return json.loads(text)
-    except ValueError as err:
-        raise RequestError(f"{what} is not JSON ({err})", malformed=True) from None
-
-
 class Session:
     """One WebSocket's life: its stream slot, reads with the limits, writes, closing.
 
@@ -156,6 +120,8 @@ class Session:
         self.ws, self.service, self.limits = ws, service, service.limits
         self.failed: BaseException | None = None
         self.compute_ms: list[float] = []
+        client = ws.client
+        self.source = f"WS {ws.url.path} from " + (f"{client[0]}:{client[1]}" if client else "?")
 
     async def receive(self, idle: bool = True) -> dict:
         """The next message as ``{"bytes": ...}`` or ``{"text": ...}``."""
@@ -185,17 +151,15 @@ class Session:
         message = await self.receive()
         if "bytes" in message:
             raise Unsupported("the first message must be a JSON text message (the request)")
-        value = _json(message["text"], "the first message")
+        value = loads(message["text"], "the request", self.source)
         if not isinstance(value, dict):
             raise RequestError("the first message must be a JSON object", malformed=True)
         return value
 
     def control(self, text: str) -> dict:
-        """A control message (``{"end": true}``, ``{"expressiveness": x}``)."""
-        try:
-            value = json.loads(text)
-        except ValueError:
-            value = None
+        """A control message (``{"end": true}``, ``{"expressiveness": x}``): 1003 for text
+        that is not a JSON object, 1007 for an object that is not JSON we take."""
+        value = loads(text, "a control message", self.source) if text.lstrip()[:1] == "{" else None
         if not isinstance(value, dict) or not set(value) & CONTROL_FIELDS:
             raise Unsupported(
                 'expected binary int16 PCM or a JSON control ({"end": true} or '

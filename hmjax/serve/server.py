@@ -7,23 +7,27 @@
     with Server(ServeConfig(port=0)) as server:   # models loaded and warm
         print(server.url)                          # http://127.0.0.1:PORT
 
-uvicorn serves the app with its ``websockets-sansio`` protocol on an asyncio loop.
+uvicorn serves the app with its ``websockets-sansio`` protocol on an asyncio loop, and its
+httptools HTTP/1.1 protocol with a deadline for each request's headers
+(:class:`HeaderDeadline`; the body's deadline is the app's).
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import signal
 import socket
 import threading
 
 import uvicorn
+from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
 from hmjax.serve.app import make_app
 from hmjax.serve.config import ServeConfig, ServeError
 from hmjax.serve.models import ModelRegistry
 
-__all__ = ["Server", "serve"]
+__all__ = ["HeaderDeadline", "Server", "serve"]
 
 #: The protocol layer's own message limit. The app refuses messages over the config's
 #: ``max_message_bytes`` with its reason after reading them whole, so that the client has
@@ -63,10 +67,60 @@ class _Uvicorn(uvicorn.Server):
                 signal.signal(s, handler)
 
 
+class HeaderDeadline(HttpToolsProtocol):
+    """uvicorn's HTTP/1.1 protocol with a deadline for each request's headers: ``header_s``
+    seconds from the connection, or from the first byte of the next request on a kept-alive
+    connection; then a JSON 408 and the connection closes. (uvicorn closes idle kept-alive
+    connections, but has no setting for headers that trickle in.)"""
+
+    header_s = 10.0
+    _header_timer = None
+
+    def connection_made(self, transport) -> None:
+        super().connection_made(transport)
+        self._arm()
+
+    def on_message_begin(self) -> None:
+        super().on_message_begin()
+        if self._header_timer is None:
+            self._arm()
+
+    def on_headers_complete(self) -> None:
+        self._disarm()
+        super().on_headers_complete()
+
+    def connection_lost(self, exc) -> None:
+        self._disarm()
+        super().connection_lost(exc)
+
+    def _arm(self) -> None:
+        self._header_timer = self.loop.call_later(self.header_s, self._expired)
+
+    def _disarm(self) -> None:
+        if self._header_timer is not None:
+            self._header_timer.cancel()
+            self._header_timer = None
+
+    def _expired(self) -> None:
+        self._header_timer = None
+        if self.transport.is_closing():
+            return
+        if self.cycle is None or self.cycle.response_complete:  # not mid-response
+            message = f"request timeout: the headers did not arrive within {self.header_s:g} s"
+            body = json.dumps({"error": message}).encode()
+            self.transport.write(
+                b"HTTP/1.1 408 Request Timeout\r\ncontent-type: application/json\r\n"
+                b"content-length: %d\r\nconnection: close\r\n\r\n%s" % (len(body), body)
+            )
+        self.transport.close()
+
+
 def _uvicorn(app, config: ServeConfig, log_level: str = "warning") -> uvicorn.Server:
+    http = type("HeaderDeadline", (HeaderDeadline,), {"header_s": config.limits.header_s})
     return _Uvicorn(
         uvicorn.Config(
             app,
+            http=http,
             ws="websockets-sansio",
             loop="asyncio",  # uvloop forks its subprocesses (JAX warns of deadlocks)
             ws_max_size=max(PROTOCOL_MAX_BYTES, 2 * config.limits.max_message_bytes),
@@ -100,7 +154,7 @@ class Server:
         except BaseException:
             self._socket.close()
             raise
-        self.app = make_app(self.registry, config)
+        self.app = make_app(self.registry, config, port=self.port)
         self._server = _uvicorn(self.app, config, log_level)
         self._thread: threading.Thread | None = None
 

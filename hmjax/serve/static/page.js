@@ -700,7 +700,8 @@ async function loadVoices() {
   try {
     const response = await fetch(withToken("/healthz"), { cache: "no-store" });
     const body = await response.json().catch(() => ({}));
-    if (!response.ok) throw new Error(body.error || `HTTP ${response.status}`);
+    // 503 "degraded": a worker is being restarted; the models are still listed
+    if (!response.ok && !body.models) throw new Error(body.error || `HTTP ${response.status}`);
     ui.voice.replaceChildren(
       ...body.models.map((m) => {
         const option = document.createElement("option");
