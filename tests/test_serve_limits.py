@@ -295,6 +295,9 @@ def test_foreign_origins_are_refused_unless_allowed(guarded, server):
         "Origin": "https://agents.example", "Access-Control-Request-Method": "POST",
         "Access-Control-Request-Headers": "authorization,content-type"})  # fmt: skip
     assert status == 200 and "POST" in hdrs["Access-Control-Allow-Methods"]
+    status, answer, _ = http(guarded.url + "/v1/speak", method="OPTIONS", headers={
+        "Origin": "https://evil.example", "Access-Control-Request-Method": "POST"})  # fmt: skip
+    assert status == 400 and "disallowed cors origin" in answer["error"]  # JSON too
     status, _, hdrs = http(server.url + "/healthz")
     assert "Access-Control-Allow-Origin" not in hdrs  # no CORS unless --cors
     with pytest.raises(InvalidStatus):  # not a WebSocket route

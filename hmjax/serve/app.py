@@ -439,6 +439,18 @@ async def _internal_error(request: Request, err: Exception) -> Response:
     return JSONResponse({"error": f"internal error: {type(err).__name__}"}, 500)
 
 
+class _CORS(CORSMiddleware):
+    """Starlette's CORS middleware with a refused preflight answered as ``{"error"}``."""
+
+    def preflight_response(self, request_headers) -> Response:
+        response = super().preflight_response(request_headers)
+        if response.status_code != 400:
+            return response
+        headers = {k: v for k, v in response.headers.items() if k.lower().startswith("access-")}
+        message = "forbidden: " + response.body.decode().lower() + " (see --cors)"
+        return JSONResponse({"error": message}, 400, headers)
+
+
 def make_app(registry: ModelRegistry, config: ServeConfig, port: int | None = None) -> Starlette:
     """The Starlette app serving ``registry`` under ``config``'s hosts, token, origins and
     limits; ``port``: the one it listens on (default ``config.port``)."""
@@ -465,7 +477,7 @@ def make_app(registry: ModelRegistry, config: ServeConfig, port: int | None = No
         middleware.insert(
             0,
             Middleware(
-                CORSMiddleware,
+                _CORS,
                 allow_origins=list(config.cors),
                 allow_methods=["GET", "POST"],
                 allow_headers=["Authorization", "Content-Type"],

@@ -31,8 +31,8 @@ import traceback
 
 import numpy as np
 
-from hmjax.serve.models import ModelRegistry, speak_arrays
 from hmjax.serve.errors import CLIENT_ERRORS, INVALID
+from hmjax.serve.models import ModelRegistry, speak_arrays
 from hmjax.serve.wire import frame, read_frame
 from hmjax.stream.speak import spoken_audio
 
