@@ -157,6 +157,7 @@ def _wait(server, condition, what: str, limit_s: float = 120) -> dict:
     raise AssertionError(f"timed out waiting for {what}: {body}")
 
 
+@pytest.mark.slow
 def test_workers_that_die_while_starting_are_started_again(serve_model, records):  # noqa: F811
     with running_server(serve_model, workers=2, warm_lags=(0.2,), restart_s=(0.2, 1.0)) as s:
         body = _wait(s, lambda st, b: st == 200, "the pool")

@@ -23,6 +23,7 @@ import itertools
 import math
 import numbers
 import time
+from email.message import Message
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +42,7 @@ from hmjax.agent.options import FPS, MAX_EXPRESSIVENESS
 from hmjax.errors import BadInputError
 from hmjax.features.prosody import check_rate
 from hmjax.serve import protocol as p
-from hmjax.serve.client_json import loads
+from hmjax.serve.client_json import loads, peer
 from hmjax.serve.config import ServeConfig
 from hmjax.serve.errors import (
     CLIENT_ERRORS,
@@ -208,11 +209,11 @@ class Service:
 
     async def _json_body(self, request: Request) -> dict:
         """The body, read within ``body_s`` and ``max_body_bytes``, as a JSON object."""
-        media = request.headers.get("content-type", "").split(";")
-        if media[0].strip().lower() != "application/json" or any(
-            k.strip().lower() == "charset" and v.strip().strip('"').lower() != "utf-8"
-            for k, _, v in (param.partition("=") for param in media[1:])
-        ):
+        media = Message()
+        media["content-type"] = request.headers.get("content-type", "")
+        if media.get_content_type() != "application/json" or media.get_content_charset(
+            "utf-8"
+        ) not in ("utf-8", "utf8"):
             raise UnsupportedMedia("send the request as Content-Type: application/json (UTF-8)")
         limit = self.limits.max_body_bytes
         declared = request.headers.get("content-length")
@@ -229,8 +230,7 @@ class Service:
             raise TimedOut(
                 f"request timeout: the body did not arrive within {self.limits.body_s:g} s"
             ) from None
-        client = request.client
-        source = f"POST {request.url.path} from " + (f"{client[0]}:{client[1]}" if client else "?")
+        source = f"POST {request.url.path} from {peer(request.client)}"
         message = loads(bytes(body), "the request", source)
         if not isinstance(message, dict):
             raise RequestError("the body must be a JSON object", True)

@@ -26,7 +26,7 @@ import numpy as np
 
 from hmjax.serve.errors import RequestError
 
-__all__ = ["MAX_DEPTH", "MAX_INTEGER", "MAX_NUMBER_CHARS", "loads"]
+__all__ = ["MAX_DEPTH", "MAX_INTEGER", "MAX_NUMBER_CHARS", "loads", "peer"]
 
 log = logging.getLogger("hmjax.serve")
 
@@ -132,6 +132,11 @@ def _first_problem(value) -> tuple[str, str, bool] | None:
                 )
                 return path, problem, False
     return None
+
+
+def peer(client) -> str:
+    """``host:port`` of an ASGI ``client`` address, for the log."""
+    return f"{client[0]}:{client[1]}" if client else "an unknown address"
 
 
 def loads(data: str | bytes, what: str, source: str = "a client") -> object:

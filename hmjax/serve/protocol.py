@@ -53,7 +53,7 @@ import numpy as np
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
 from hmjax.agent.options import FPS
-from hmjax.serve.client_json import loads
+from hmjax.serve.client_json import loads, peer
 from hmjax.serve.errors import (
     CLIENT_ERRORS,
     INTERNAL,
@@ -120,8 +120,7 @@ class Session:
         self.ws, self.service, self.limits = ws, service, service.limits
         self.failed: BaseException | None = None
         self.compute_ms: list[float] = []
-        client = ws.client
-        self.source = f"WS {ws.url.path} from " + (f"{client[0]}:{client[1]}" if client else "?")
+        self.source = f"WS {ws.url.path} from {peer(ws.client)}"
 
     async def receive(self, idle: bool = True) -> dict:
         """The next message as ``{"bytes": ...}`` or ``{"text": ...}``."""
