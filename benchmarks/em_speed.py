@@ -59,7 +59,7 @@ def run_hmjax(data, params_file, iters):
     import hmjax
 
     params, _ = hmjax.load(params_file)
-    mesh = hmjax.devices.lanes_mesh()  # every host device (None: one)
+    mesh = hmjax._util.devices.lanes_mesh()  # every host device (None: one)
     frames, lengths = data["frames"], data["lengths"]
     bounds = np.cumsum(lengths)[:-1]
     speech = np.split(frames[:, :DS], bounds)
@@ -69,7 +69,7 @@ def run_hmjax(data, params_file, iters):
     jax.block_until_ready(batch)
     pack_s = time.perf_counter() - t0
     reg, min_count = np.float32(1e-3), np.float32(1e-3)
-    features = hmjax.emissions.featurize(batch)
+    features = hmjax.jdbn.emissions.featurize(batch)
     times, logliks = [], []
     p = params
     for _ in range(iters + 1):  # the first call compiles
@@ -85,7 +85,7 @@ def run_hmjax(data, params_file, iters):
         "seconds_per_iter": float(np.median(times)),
         "compile_s": compile_s,
         "pack_s": pack_s,
-        "padding": float(hmjax.batching.padding_fraction(layout)),
+        "padding": float(hmjax.jdbn.batching.padding_fraction(layout)),
         "lanes": f"{layout.num_lanes} x {layout.lane_length}",
         "finite": finite,
         "loglik_per_frame": logliks[0] / frames.shape[0],

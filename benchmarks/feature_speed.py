@@ -1,6 +1,6 @@
 """Prosodic feature extraction speed, in multiples of real time per core.
 
-Times :func:`hmjax.features.prosody` (Praat F0 + intensity, 120 fps, derivatives) with wav
+Times :func:`hmjax.data.features.prosody` (Praat F0 + intensity, 120 fps, derivatives) with wav
 reading, as CPU time of this process (one core), on a 30 s synthetic voice-like signal
 and on the real clips in ``../shared/data/real-clips`` when present; prints the ratio
 against real time beside librosa's pYIN F0 tracker measured on the same audio (a common
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import soundfile as sf
 
-from hmjax.features import prosody, read_wav
+from hmjax.data.features import prosody, read_wav
 
 CLIPS = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real-clips"
 

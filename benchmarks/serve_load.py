@@ -291,7 +291,7 @@ class RoundStats:
     """The numbers of one round (or of several, pooled)."""
 
     def __init__(self, results: list[StreamResult], pcm_len, rate, lag, duration):
-        from hmjax.features.prosody import frame_count
+        from hmjax.data.features.prosody import frame_count
 
         expected = frame_count(pcm_len, rate)
         self.streams = len(results)
@@ -482,8 +482,8 @@ def _machine() -> str:
 
 
 def _speech(seconds: float):
-    from hmjax.stream.speak import spoken_audio
-    from hmjax.tts.voices import resolve_voice
+    from hmjax.data.tts.voices import resolve_voice
+    from hmjax.live.stream.speak import spoken_audio
 
     voice = resolve_voice("female")
     pcm, rate = spoken_audio(PARAGRAPH, voice)

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hmjax.features import SPEECH_FEATURES, prosody, read_wav
-from hmjax.features.streaming import StreamingProsody
-from hmjax.parallel.silence import fill_silence
+from hmjax.data.features import SPEECH_FEATURES, prosody, read_wav
+from hmjax.data.features.streaming import StreamingProsody
+from hmjax.data.parallel.silence import fill_silence
 
 SENTENCES = [
     "Well, I think we should go there tomorrow.",
@@ -65,7 +65,7 @@ def timing(x: np.ndarray, sr: int) -> None:
 
 def clips() -> list[tuple[str, np.ndarray, int]]:
     """(name, waveform float64, rate) of the TTS sentences and the real clips."""
-    from hmjax.tts import synthesize
+    from hmjax.data.tts import synthesize
 
     out = []
     for voice in VOICES:

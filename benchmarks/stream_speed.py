@@ -83,16 +83,16 @@ def main(argv=None) -> int:
     parser.add_argument("--skip-cli", action="store_true", help="skip the cold `hmjax speak`")
     args = parser.parse_args(argv)
 
-    from hmjax.agent.defaults import default_model
-    from hmjax.agent.model import load_speak_model
-    from hmjax.agent.motion import speech_features
-    from hmjax.features import frame_count
-    from hmjax.features.streaming import StreamingProsody
-    from hmjax.stream import HeadMotionStream, fixed_lag_mmse
-    from hmjax.stream.smoother import lag_step
-    from hmjax.stream.speak import spoken_audio
-    from hmjax.synthesis import synthesize
-    from hmjax.tts.voices import resolve_voice
+    from hmjax.data.features import frame_count
+    from hmjax.data.features.streaming import StreamingProsody
+    from hmjax.data.tts.voices import resolve_voice
+    from hmjax.jdbn.synthesis import synthesize
+    from hmjax.live.agent.defaults import default_model
+    from hmjax.live.agent.model import load_speak_model
+    from hmjax.live.agent.motion import speech_features
+    from hmjax.live.stream import HeadMotionStream, fixed_lag_mmse
+    from hmjax.live.stream.smoother import lag_step
+    from hmjax.live.stream.speak import spoken_audio
 
     voice = resolve_voice("female")
     model = load_speak_model(default_model(voice, log=lambda m: print(m, file=sys.stderr)))
@@ -220,7 +220,7 @@ def main(argv=None) -> int:
     print(f"frames out: {s.frames_out} ({s.frames_out / 120 / 60:.2f} min)")
 
     print("\n## Offline `hmjax speak` on the first sentence (3 s of speech)")
-    from hmjax.agent import speak
+    from hmjax.live.agent import speak
 
     with tempfile.TemporaryDirectory() as tmp:
         speak(SENTENCES[0], Path(tmp) / "warm-up", video=False, bvh=False, progress=False, log=None)

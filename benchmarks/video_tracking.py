@@ -67,7 +67,7 @@ def time_command() -> None:
     import subprocess
     import tempfile
 
-    from hmjax.features.video import probe_video
+    from hmjax.data.features.video import probe_video
 
     seconds = sum(probe_video(v).duration_s for v in POOL.glob("*.mp4"))
     code = "import sys; from hmjax.cli import main; sys.exit(main())"
@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     import cv2
 
     cv2.setNumThreads(1)
-    from hmjax.features.facetrack import track_head
+    from hmjax.data.features.facetrack import track_head
 
     video = POOL / f"{args.clip}.mp4"
     start = time.perf_counter()

@@ -1,7 +1,7 @@
 """hmjax: natural head motion for conversational agents that speak with synthetic speech.
 
 The public API (documented in the README); everything here is a re-export. Names are
-imported on first use, so ``import hmjax.features`` in a worker process does not pay for
+imported on first use, so ``import hmjax.data.features`` in a worker process does not pay for
 starting JAX.
 """
 
@@ -14,40 +14,40 @@ from typing import TYPE_CHECKING
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    "Batch": "hmjax.batching",
-    "Layout": "hmjax.batching",
-    "pack": "hmjax.batching",
-    "unpack": "hmjax.batching",
-    "log_likelihood": "hmjax.decode",
-    "most_likely_states": "hmjax.decode",
-    "posteriors": "hmjax.decode",
-    "set_host_device_count": "hmjax.devices",
-    "FitInfo": "hmjax.em",
-    "SuffStats": "hmjax.em",
-    "e_step": "hmjax.em",
-    "em_step": "hmjax.em",
-    "fit": "hmjax.em",
-    "fit_batch": "hmjax.em",
-    "m_step": "hmjax.em",
-    "load": "hmjax.io",
-    "save": "hmjax.io",
-    "JDBNParams": "hmjax.params",
-    "check_params": "hmjax.params",
-    "make_params": "hmjax.params",
-    "speak": "hmjax.agent",
-    "HeadMotionStream": "hmjax.stream",
-    "synthesize": "hmjax.synthesis",
-    "CovarianceFloor": "hmjax.unconstrained",
-    "GradientFitInfo": "hmjax.unconstrained",
-    "UnconstrainedParams": "hmjax.unconstrained",
-    "conditional_loglik": "hmjax.unconstrained",
-    "fit_gradient": "hmjax.unconstrained",
-    "from_unconstrained": "hmjax.unconstrained",
-    "gradient_step": "hmjax.unconstrained",
-    "marginal_loglik": "hmjax.unconstrained",
-    "to_unconstrained": "hmjax.unconstrained",
-    "init_lbg": "hmjax.vq",
-    "lbg": "hmjax.vq",
+    "Batch": "hmjax.jdbn.batching",
+    "Layout": "hmjax.jdbn.batching",
+    "pack": "hmjax.jdbn.batching",
+    "unpack": "hmjax.jdbn.batching",
+    "log_likelihood": "hmjax.jdbn.decode",
+    "most_likely_states": "hmjax.jdbn.decode",
+    "posteriors": "hmjax.jdbn.decode",
+    "set_host_device_count": "hmjax._util.devices",
+    "FitInfo": "hmjax.jdbn.em",
+    "SuffStats": "hmjax.jdbn.em",
+    "e_step": "hmjax.jdbn.em",
+    "em_step": "hmjax.jdbn.em",
+    "fit": "hmjax.jdbn.em",
+    "fit_batch": "hmjax.jdbn.em",
+    "m_step": "hmjax.jdbn.em",
+    "load": "hmjax.data.formats.model",
+    "save": "hmjax.data.formats.model",
+    "JDBNParams": "hmjax.jdbn.params",
+    "check_params": "hmjax.jdbn.params",
+    "make_params": "hmjax.jdbn.params",
+    "speak": "hmjax.live.agent",
+    "HeadMotionStream": "hmjax.live.stream",
+    "synthesize": "hmjax.jdbn.synthesis",
+    "CovarianceFloor": "hmjax.jdbn.unconstrained",
+    "GradientFitInfo": "hmjax.jdbn.unconstrained",
+    "UnconstrainedParams": "hmjax.jdbn.unconstrained",
+    "conditional_loglik": "hmjax.jdbn.unconstrained",
+    "fit_gradient": "hmjax.jdbn.unconstrained",
+    "from_unconstrained": "hmjax.jdbn.unconstrained",
+    "gradient_step": "hmjax.jdbn.unconstrained",
+    "marginal_loglik": "hmjax.jdbn.unconstrained",
+    "to_unconstrained": "hmjax.jdbn.unconstrained",
+    "init_lbg": "hmjax.jdbn.vq",
+    "lbg": "hmjax.jdbn.vq",
 }
 
 __all__ = sorted(_EXPORTS)
@@ -58,7 +58,7 @@ def __getattr__(name: str):
         value = getattr(importlib.import_module(_EXPORTS[name]), name)
         globals()[name] = value
         return value
-    if importlib.util.find_spec(f"hmjax.{name}") is not None:  # submodules, e.g. hmjax.em
+    if importlib.util.find_spec(f"hmjax.{name}") is not None:  # subpackages, e.g. hmjax.jdbn
         return importlib.import_module(f"hmjax.{name}")
     raise AttributeError(f"module 'hmjax' has no attribute {name!r}")
 
@@ -68,14 +68,14 @@ def __dir__():
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs
-    from hmjax.batching import Batch, Layout, pack, unpack
-    from hmjax.decode import log_likelihood, most_likely_states, posteriors
-    from hmjax.devices import set_host_device_count
-    from hmjax.em import FitInfo, SuffStats, e_step, em_step, fit, fit_batch, m_step
-    from hmjax.io import load, save
-    from hmjax.params import JDBNParams, check_params, make_params
-    from hmjax.synthesis import synthesize
-    from hmjax.unconstrained import (
+    from hmjax._util.devices import set_host_device_count
+    from hmjax.data.formats.model import load, save
+    from hmjax.jdbn.batching import Batch, Layout, pack, unpack
+    from hmjax.jdbn.decode import log_likelihood, most_likely_states, posteriors
+    from hmjax.jdbn.em import FitInfo, SuffStats, e_step, em_step, fit, fit_batch, m_step
+    from hmjax.jdbn.params import JDBNParams, check_params, make_params
+    from hmjax.jdbn.synthesis import synthesize
+    from hmjax.jdbn.unconstrained import (
         CovarianceFloor,
         GradientFitInfo,
         UnconstrainedParams,
@@ -86,4 +86,4 @@ if TYPE_CHECKING:  # for type checkers and IDEs
         marginal_loglik,
         to_unconstrained,
     )
-    from hmjax.vq import init_lbg, lbg
+    from hmjax.jdbn.vq import init_lbg, lbg

@@ -114,7 +114,7 @@ def _huge_consistent(parts):
     """Header and every npy header agree on 10^6 states; the data is tiny."""
     k = 10**6
     parts["header"]["num_states"] = k
-    for name, shape in hmjax.params.param_shapes(k, 6, 3).items():
+    for name, shape in hmjax.jdbn.params.param_shapes(k, 6, 3).items():
         parts[name] = _npy(shape=shape, dtype=np.float32, data=b"\0" * 16)
 
 

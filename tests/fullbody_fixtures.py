@@ -597,7 +597,7 @@ def write_beat2_npz(path: Path, poses: np.ndarray, fps: float = BEAT2_FPS) -> Pa
         "gender": np.array("neutral"),
     }
     try:  # the one implementation of the format, once it exists
-        from hmjax.formats.smplx import write_smplx_npz
+        from hmjax.data.formats.smplx import write_smplx_npz
     except ImportError:
         with path.open("wb") as f:
             np.savez(f, poses=poses.reshape(n, 165), mocap_frame_rate=np.array(int(fps)), **extra)

@@ -7,17 +7,17 @@ from pathlib import Path
 import numpy as np
 
 import hmjax
-from hmjax.agent import speak_metadata
-from hmjax.features import (
+from hmjax.data.features import (
     FeatureConfig,
     fit_speaker_normaliser,
     fit_synthetic_normaliser,
     prosody,
     read_wav,
 )
-from hmjax.parallel.silence import fill_silence
-from hmjax.tts import synthesize as tts
-from hmjax.tts.voices import resolve_voice
+from hmjax.data.parallel.silence import fill_silence
+from hmjax.data.tts import synthesize as tts
+from hmjax.data.tts.voices import resolve_voice
+from hmjax.live.agent import speak_metadata
 
 TRAINING = [
     "Hello there, how are you doing today?",

@@ -152,7 +152,7 @@ def _speech(rng, seconds: float, f0: float, sr: int = 16000) -> np.ndarray:
 def write_folder_corpus(root: Path, per_speaker: int = 4, seconds: float = 1.4) -> Path:
     """A folder corpus (4 speakers in 2 sessions) and its parallel corpus with two voices
     (``ROOT/parallel/tts-f``, ``tts-m``), with smooth head motion at 120 fps; written in the
-    layout ``hmjax.corpus.load_folder`` and the parallel builder use."""
+    layout ``hmjax.data.corpus.load_folder`` and the parallel builder use."""
     import soundfile
 
     rng = np.random.default_rng(11)

@@ -8,7 +8,8 @@ from jax.sharding import Mesh
 from reference import random_params, sample
 
 import hmjax
-from hmjax.adapt import (
+from hmjax._util.devices import LANES
+from hmjax.jdbn.adapt import (
     GaussianPrior,
     MAPOptions,
     adapt,
@@ -18,9 +19,16 @@ from hmjax.adapt import (
     map_update,
     prior_weights,
 )
-from hmjax.devices import LANES
-from hmjax.em import GaussianStats, MaximumLikelihood, StepInfo, SuffStats, e_step, m_step, step
-from hmjax.emissions import featurize
+from hmjax.jdbn.em import (
+    GaussianStats,
+    MaximumLikelihood,
+    StepInfo,
+    SuffStats,
+    e_step,
+    m_step,
+    step,
+)
+from hmjax.jdbn.emissions import featurize
 
 # The E-step jitted (eager, it dispatches op by op and takes seconds).
 _e_step = jax.jit(e_step, static_argnames=("mesh", "head_in_posterior"))
@@ -148,7 +156,7 @@ def test_adapt_moves_toward_new_data_and_compiles_once(rng):
     np.testing.assert_allclose(info.params_history.speech_means[-1], adapted.speech_means)
     assert hmjax.log_likelihood(adapted, speech, head) > before
     np.testing.assert_array_equal(adapted.head_means, params.head_means)  # head kept
-    step = hmjax.em._step  # the one jitted step of EM and MAP
+    step = hmjax.jdbn.em._step  # the one jitted step of EM and MAP
     size = step._cache_size()
     adapt(params, speech, head, 3, opts)
     assert step._cache_size() == size
@@ -330,7 +338,7 @@ def test_variant_option_errors():
 def test_variants_are_finite_and_c31_c32_share_a_compilation(estep, adapt_head):
     params, speech, head, _, _ = _variant_setup()
     opts = MAPOptions(0.5, estep=estep, adapt_head=adapt_head)
-    jitted = hmjax.em._step  # the one jitted step of EM and MAP
+    jitted = hmjax.jdbn.em._step  # the one jitted step of EM and MAP
     c31, info = adapt(params, speech, head, 4, opts)
     size = jitted._cache_size()
     c32, info2 = adapt(params, speech, head, 2, opts._replace(update_covs=True))
@@ -346,7 +354,7 @@ def test_variants_are_finite_and_c31_c32_share_a_compilation(estep, adapt_head):
 
 def test_em_step_default_e_step_is_joint_and_compiles_as_before():
     params, _, _, batch, features = _variant_setup()
-    jitted = hmjax.em._step
+    jitted = hmjax.jdbn.em._step
     new, info = hmjax.em_step(params, batch, features)
     size = jitted._cache_size()
     same, same_info = step(params, batch, features, MaximumLikelihood(), head_in_posterior=True)

@@ -11,8 +11,8 @@ import pytest
 from reference import brute_force, emission_table, random_params
 
 import hmjax
-from hmjax.adapt import adapt
-from hmjax.em import NumericalError, fit_batch
+from hmjax.jdbn.adapt import adapt
+from hmjax.jdbn.em import NumericalError, fit_batch
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hmjax.baselines import (
+from hmjax.eval.baselines import (
     WobblerParams,
     original,
     shuffled,

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import hmjax
-from hmjax.batching import bucket, padding_fraction, plan_lanes
+from hmjax.jdbn.batching import bucket, padding_fraction, plan_lanes
 
 
 def test_lognormal_length_mix_pads_less_than_ten_percent(rng):

@@ -1,4 +1,4 @@
-"""BVH export and import (hmjax.render.bvh): round trips, an independent parser, orders."""
+"""BVH export and import (hmjax.data.formats.bvh): round trips, an independent parser, orders."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from corpus_fixtures import write_bvh as write_fixture_bvh
 from reference import elementary_rotation, pitch_yaw_roll
 from scipy.spatial.transform import Rotation
 
-from hmjax.features import BadInputError
-from hmjax.render.bvh import BVH_CHANNEL_ORDERS, read_bvh, write_bvh
+from hmjax.data.features import BadInputError
+from hmjax.data.formats.bvh import BVH_CHANNEL_ORDERS, read_bvh, write_bvh
 
 
 def _head_angles(n: int, seed: int = 0) -> np.ndarray:
@@ -92,7 +92,7 @@ def test_other_frame_rates_are_resampled(tmp_path):
 
 
 def test_folder_corpus_reads_exported_bvh(tmp_path):
-    from hmjax.corpus import load_folder
+    from hmjax.data.corpus import load_folder
 
     angles = _head_angles(96, seed=3) / 4
     write_wav(tmp_path / "u.wav", harmonic(160.0, 0.8)[0])

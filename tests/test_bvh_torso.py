@@ -1,4 +1,4 @@
-"""Head-in-torso BVH reading (hmjax.formats.bvh, issue 14): reference joints, skeleton axes.
+"""Head-in-torso BVH reading (hmjax.data.formats.bvh, issue 14): reference joints, skeleton axes.
 
 The oracle is forward kinematics written here with scipy: $G_j = L_{root} \\cdots L_j$ and
 the head in the reference's frame $G_{ref}^T G_{head}$; the axis conversion is checked on
@@ -16,8 +16,8 @@ import pytest
 from reference import pitch_yaw_roll
 from scipy.spatial.transform import Rotation
 
-from hmjax.errors import BadInputError
-from hmjax.formats.bvh import (
+from hmjax._util.errors import BadInputError
+from hmjax.data.formats.bvh import (
     BVH_CHANNEL_ORDERS,
     angles_to_rotation,
     bvh_skeleton,
@@ -343,7 +343,7 @@ def test_resampling_30_to_120_keeps_smooth_curves(tmp_path):
     fine = 4 * n
     neck_fine = _smooth_rotations(fine, 120.0, seed=6, amplitude=(5.0, 8.0, 3.0))
     expected = neck_fine * _smooth_rotations(fine, 120.0, seed=7)
-    from hmjax.formats.bvh import rotation_to_angles
+    from hmjax.data.formats.bvh import rotation_to_angles
 
     truth = rotation_to_angles(expected)
     usable = slice(0, fine - 4)  # after the last 30 fps sample the reader holds the value

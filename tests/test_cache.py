@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from corpus_fixtures import harmonic, head_curves, write_headpose_csv, write_wav
 
-from hmjax.corpus import load_folder
-from hmjax.features import FeatureConfig, ProsodyConfig, extract_corpus, prosody, read_wav
+from hmjax.data.corpus import load_folder
+from hmjax.data.features import FeatureConfig, ProsodyConfig, extract_corpus, prosody, read_wav
 
 
 def _corpus(root, n=3):

@@ -19,7 +19,7 @@ import pytest
 from corpus_fixtures import write_iemocap_sessions
 from optional_tools import require_tts_wheels
 
-from hmjax.features import fit_speaker_normaliser
+from hmjax.data.features import fit_speaker_normaliser
 from hmjax.protocol import Job, make_folds, prepare_fold, run, simulate_feature_set
 from hmjax.protocol import config as pconfig
 

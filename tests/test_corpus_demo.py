@@ -12,8 +12,8 @@ import pytest
 import soundfile as sf
 
 from hmjax.cli.simulated import add_arguments, run
-from hmjax.corpus import load_folder
-from hmjax.simulated import (
+from hmjax.data.corpus import load_folder
+from hmjax.data.simulated import (
     EMOTIONS,
     MANIFEST,
     SPEAKERS,
@@ -22,9 +22,9 @@ from hmjax.simulated import (
     generate_utterance,
     plan,
 )
-from hmjax.simulated.coupling import turn_coupling
-from hmjax.simulated.headmodel import HeadStyle, simulate_head
-from hmjax.tts import synthesize, tokenize
+from hmjax.data.simulated.coupling import turn_coupling
+from hmjax.data.simulated.headmodel import HeadStyle, simulate_head
+from hmjax.data.tts import synthesize, tokenize
 
 if importlib.util.find_spec("espeakng_loader") is None:
     if os.environ.get("CI"):
@@ -192,7 +192,7 @@ def test_size_scales_with_minutes(tiny):
 
 
 def test_a_failing_utterance_is_reported_and_skipped(tiny, tmp_path):
-    from hmjax.simulated.recipe import UtteranceJob, head_styles
+    from hmjax.data.simulated.recipe import UtteranceJob, head_styles
 
     bad = SPEAKERS[0]._replace(voice="xx-no-such-voice")
     job = UtteranceJob(0, "Sim01F_neu_00000", bad, head_styles(0)[0], "neu", 3.0, 0, str(tmp_path))

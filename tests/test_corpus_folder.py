@@ -13,8 +13,8 @@ import soundfile
 from corpus_fixtures import harmonic, head_curves, write_bvh, write_headpose_csv, write_wav
 
 from hmjax.cli import main as hmjax_main
-from hmjax.corpus import Corpus, load_folder
-from hmjax.features import extract_corpus
+from hmjax.data.corpus import Corpus, load_folder
+from hmjax.data.features import extract_corpus
 
 REAL_CLIPS = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real-clips"
 
@@ -326,7 +326,7 @@ def test_bad_item_is_excluded_with_reason_and_file(bad_corpus, name):
 
 def test_reading_and_extraction_share_the_minimum_length(tmp_path):
     # Issue: a 1-sample wav was kept by `hmjax corpus info` and only dropped at feature
-    # extraction. Now both apply hmjax.features.prosody.check_audio, with the same reason.
+    # extraction. Now both apply hmjax.data.features.prosody.check_audio, with the same reason.
     _good(tmp_path, "good")
     _BAD["one_sample"][0](tmp_path)
     corpus = load_folder(tmp_path, progress=False)

@@ -22,7 +22,8 @@ from fullbody_fixtures import (
     write_zeggs,
 )
 
-from hmjax.corpus import (
+from hmjax._util.errors import BadInputError
+from hmjax.data.corpus import (
     Corpus,
     SplitRule,
     Word,
@@ -34,11 +35,10 @@ from hmjax.corpus import (
     load_zeggs,
     split_take,
 )
-from hmjax.corpus.beat import parse_beat_name
-from hmjax.corpus.folder import read_textgrid_words
-from hmjax.corpus.genea import read_tsv_words
-from hmjax.corpus.zeggs import parse_zeggs_name
-from hmjax.errors import BadInputError
+from hmjax.data.corpus.beat import parse_beat_name
+from hmjax.data.corpus.folder import read_textgrid_words
+from hmjax.data.corpus.genea import read_tsv_words
+from hmjax.data.corpus.zeggs import parse_zeggs_name
 
 # ---- split_take ------------------------------------------------------------------------
 

@@ -15,9 +15,9 @@ from corpus_fixtures import (
     write_wdseg,
 )
 
-from hmjax.corpus import Corpus, detect_layout, load_corpus, load_iemocap, read_wdseg
-from hmjax.corpus.iemocap import read_emotions, read_transcriptions
-from hmjax.features import BadInputError
+from hmjax.data.corpus import Corpus, detect_layout, load_corpus, load_iemocap, read_wdseg
+from hmjax.data.corpus.iemocap import read_emotions, read_transcriptions
+from hmjax.data.features import BadInputError
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ import pytest
 from optional_tools import require_tts_wheels
 
 import hmjax
-from hmjax.agent import MODEL_KIND
+from hmjax.live.agent import MODEL_KIND
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -38,7 +38,7 @@ def test_models_trained_on_a_corpus_drive_hmjax_speak(tmp_path):
     assert meta["kind"] == MODEL_KIND and meta["voice"] == "espeak:en-us+f3"
     assert meta["corpus"] == "beat" and meta["layout"] == "beat"
     assert meta["corpus_frames"] == sum(
-        u.num_frames for u in hmjax.corpus.load_corpus(fixture.root, progress=False)
+        u.num_frames for u in hmjax.data.corpus.load_corpus(fixture.root, progress=False)
     )
     c1, _ = hmjax.load(tmp_path / "m" / "C1.npz")
     assert np.abs(params.speech_means - c1.speech_means).max() > 1e-3  # adapted

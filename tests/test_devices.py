@@ -1,7 +1,7 @@
 """Several host devices: the sharding comes from an explicit mesh, never from the device count.
 
 The subprocess starts JAX with 3 host devices; the parent runs on one. With a mesh
-(:func:`hmjax.devices.lanes_mesh`) the lanes are split over the devices and the sharded
+(:func:`hmjax._util.devices.lanes_mesh`) the lanes are split over the devices and the sharded
 E-step gives the single-device result; without one, the 3-device process computes exactly
 what a 1-device process does.
 """
@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import hmjax
-from hmjax.devices import lanes_mesh
+from hmjax._util.devices import lanes_mesh
 
 DEVICES = 3
 
@@ -27,7 +27,7 @@ SCRIPT = textwrap.dedent(
     import hmjax
     hmjax.set_host_device_count({DEVICES})
     import jax, numpy as np
-    from hmjax.devices import lanes_mesh
+    from hmjax._util.devices import lanes_mesh
     rng = np.random.default_rng(0)
     lengths = rng.integers(20, 200, 24)
     speech = [rng.normal(size=(n, 3)) for n in lengths]

@@ -8,8 +8,8 @@ from reference import emission_table, hmmlearn_model, random_params, sample
 from scipy.optimize import linear_sum_assignment
 
 import hmjax
-from hmjax.em import MaximumLikelihood, StepInfo, step
-from hmjax.emissions import emission_log_probs
+from hmjax.jdbn.em import MaximumLikelihood, StepInfo, step
+from hmjax.jdbn.emissions import emission_log_probs
 
 
 @pytest.fixture
@@ -170,7 +170,7 @@ def test_em_step_compiles_once_per_shape(rng):
     params = random_params(rng, num_states=3, speech_dim=2, head_dim=1)
     _, speech, head = sample(rng, params, [30, 40, 25])
     init = hmjax.init_lbg(jax.random.key(0), speech, head, 3)
-    step = hmjax.em._step  # the one jitted step of EM and MAP
+    step = hmjax.jdbn.em._step  # the one jitted step of EM and MAP
     before = step._cache_size()
     hmjax.fit(init, speech, head, 5)
     hmjax.fit(init, speech, head, 3, covariance_reg=1e-2)  # new values, same shapes

@@ -551,8 +551,9 @@ def test_submitit_local_sweep_writes_the_parts_of_the_basic_launcher(tmp_path):
 
 
 def test_scorer_equals_the_metric_functions(rng):
-    from hmjax import metrics
-    from hmjax.protocol.conditions import Scorer, Settings
+    from hmjax.eval import metrics
+    from hmjax.protocol.config import Settings
+    from hmjax.protocol.score import Scorer
 
     fs = simulate_feature_set(0, num_utterances=60, median_s=1.5)
     folds = make_folds(fs, 2)

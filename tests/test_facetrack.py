@@ -1,4 +1,4 @@
-"""Head tracking from video (hmjax.features.facetrack) on the real videos of ../shared.
+"""Head tracking from video (hmjax.data.features.facetrack) on the real videos of ../shared.
 
 Against the reference (``real-pool/NAME.headpose.csv``, an independent MediaPipe
 FaceLandmarker track) on a subset of clips and frames; geometry that needs no ground truth
@@ -19,9 +19,9 @@ require_video_wheels()
 
 import cv2  # noqa: E402
 
-from hmjax.features.facetrack import HeadTrack, track_head  # noqa: E402
-from hmjax.features.video import VideoFrame, iter_video_frames  # noqa: E402
-from hmjax.formats.headpose_csv import read_headpose_csv  # noqa: E402
+from hmjax.data.features.facetrack import HeadTrack, track_head  # noqa: E402
+from hmjax.data.features.video import VideoFrame, iter_video_frames  # noqa: E402
+from hmjax.data.formats.headpose_csv import read_headpose_csv  # noqa: E402
 
 POOL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real-pool"
 AXES = ("pitch", "yaw", "roll")

@@ -10,7 +10,7 @@ import pytest
 import soundfile
 from corpus_fixtures import SR, harmonic, write_wav
 
-from hmjax.features import BadInputError, audio_info, read_wav
+from hmjax.data.features import BadInputError, audio_info, read_wav
 
 
 @pytest.fixture
@@ -91,7 +91,7 @@ def test_wav_documented_finite_results(tmp_path, wav_bytes):
     waveform, rate = read_wav(path)
     assert waveform.shape == (8000,) and rate == SR
     # Extreme float samples and a header rate Praat cannot use are read as they are; the
-    # check before F0 analysis (hmjax.features.prosody.check_audio) refuses them.
+    # check before F0 analysis (hmjax.data.features.prosody.check_audio) refuses them.
     x = harmonic(150.0, 0.5)[0]
     soundfile.write(str(tmp_path / "big.wav"), x * 1e30, SR, subtype="FLOAT")
     assert np.isfinite(read_wav(tmp_path / "big.wav")[0]).all()

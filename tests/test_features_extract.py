@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from corpus_fixtures import harmonic, head_curves, write_headpose_csv, write_wav
 
-from hmjax.corpus import Corpus, load_folder
-from hmjax.features import FeatureConfig, ProsodyConfig, extract_corpus
+from hmjax.data.corpus import Corpus, load_folder
+from hmjax.data.features import FeatureConfig, ProsodyConfig, extract_corpus
 
 
 @pytest.fixture

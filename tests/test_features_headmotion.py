@@ -10,7 +10,13 @@ import pytest
 from corpus_fixtures import head_curves, write_bvh, write_headpose_csv, write_mocap_head
 from reference import elementary_rotation, pitch_yaw_roll
 
-from hmjax.features import BadInputError, fill_gaps, read_bvh, read_headpose_csv, read_iemocap_head
+from hmjax.data.features import (
+    BadInputError,
+    fill_gaps,
+    read_bvh,
+    read_headpose_csv,
+    read_iemocap_head,
+)
 
 
 def test_iemocap_columns_reordered_topitch_yaw_roll(tmp_path):

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from hmjax.features import (
+from hmjax.data.features import (
     SpeechNormaliser,
     fit_parallel_normaliser,
     fit_speaker_normaliser,

@@ -9,8 +9,8 @@ import parselmouth
 import pytest
 from corpus_fixtures import SR, harmonic, vibrato
 
-from hmjax.features import BadInputError, ProsodyConfig, frame_count, prosody
-from hmjax.features.prosody import MIN_SAMPLE_RATE, check_audio, min_duration_s
+from hmjax.data.features import BadInputError, ProsodyConfig, frame_count, prosody
+from hmjax.data.features.prosody import MIN_SAMPLE_RATE, check_audio, min_duration_s
 
 
 def _interior(times, duration, margin=0.05):

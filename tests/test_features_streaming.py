@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from optional_tools import require_tts_wheels
 
-from hmjax.errors import BadInputError
-from hmjax.features.prosody import ProsodyConfig, frame_count, prosody
-from hmjax.features.streaming import StreamingProsody
-from hmjax.parallel.silence import fill_silence
+from hmjax._util.errors import BadInputError
+from hmjax.data.features.prosody import ProsodyConfig, frame_count, prosody
+from hmjax.data.features.streaming import StreamingProsody
+from hmjax.data.parallel.silence import fill_silence
 
 SR = 16000
 DT = 1.0 / 60.0
@@ -44,7 +44,7 @@ def _tone(f0_hz, duration_s, sr=SR, amp=0.3):
 @pytest.fixture(scope="module")
 def sentence():
     require_tts_wheels()
-    from hmjax.tts import synthesize
+    from hmjax.data.tts import synthesize
 
     x, sr, _ = synthesize("Well, I think we should go there tomorrow.", "en-us+f3")
     return np.asarray(x, np.float64), sr

@@ -1,4 +1,5 @@
-"""Video decoding: presentation timestamps (VFR), audio decode, bad files (hmjax.features.video)."""
+"""Video decoding: presentation timestamps (VFR), audio decode, bad files
+(hmjax.data.features.video)."""
 
 from __future__ import annotations
 
@@ -11,9 +12,9 @@ from optional_tools import require_video_wheels
 
 require_video_wheels()
 
-from hmjax.errors import BadInputError  # noqa: E402
-from hmjax.features.audio import read_wav  # noqa: E402
-from hmjax.features.video import (  # noqa: E402
+from hmjax._util.errors import BadInputError  # noqa: E402
+from hmjax.data.features.audio import read_wav  # noqa: E402
+from hmjax.data.features.video import (  # noqa: E402
     ffmpeg_exe,
     iter_video_frames,
     probe_video,

@@ -1,4 +1,5 @@
-"""File formats (hmjax.formats): head-pose CSV, TextGrid word tier, speakers.csv, file names."""
+"""File formats (hmjax.data.formats): head-pose CSV, TextGrid word tier, speakers.csv, file
+names."""
 
 from __future__ import annotations
 
@@ -10,9 +11,9 @@ import pandas as pd
 import pytest
 from praatio import textgrid
 
-import hmjax.formats
-from hmjax.errors import BadInputError
-from hmjax.formats import (
+import hmjax.data.formats
+from hmjax._util.errors import BadInputError
+from hmjax.data.formats import (
     read_headpose_csv,
     read_speakers,
     read_word_tier,
@@ -108,10 +109,13 @@ def test_safe_name():
 
 
 def test_every_export_resolves_and_names_need_no_pandas():
-    for name in hmjax.formats.__all__:
-        assert getattr(hmjax.formats, name) is not None
-    assert sorted(hmjax.formats.__all__) == sorted(hmjax.formats._EXPORTS)
-    # A TTS worker process imports hmjax.tts (and so safe_name) once per sentence.
-    code = "import sys, hmjax.tts; print(sorted({'pandas', 'scipy', 'praatio'} & set(sys.modules)))"
+    for name in hmjax.data.formats.__all__:
+        assert getattr(hmjax.data.formats, name) is not None
+    assert sorted(hmjax.data.formats.__all__) == sorted(hmjax.data.formats._EXPORTS)
+    # A TTS worker process imports hmjax.data.tts (and so safe_name) once per sentence.
+    code = (
+        "import sys, hmjax.data.tts; "
+        "print(sorted({'pandas', 'scipy', 'praatio'} & set(sys.modules)))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

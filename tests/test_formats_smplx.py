@@ -1,4 +1,4 @@
-"""SMPL-X parameter files (hmjax.formats.smplx): BEAT2 layout, head in the torso's frame.
+"""SMPL-X parameter files (hmjax.data.formats.smplx): BEAT2 layout, head in the torso's frame.
 
 Oracles: scipy's axis-angle rotations composed by hand along the SMPL kinematic chain
 pelvis(0) -> spine1(3) -> spine2(6) -> spine3(9) -> neck(12) -> head(15) (vchoutas/smplx
@@ -14,9 +14,9 @@ import pytest
 from reference import pitch_yaw_roll
 from scipy.spatial.transform import Rotation
 
-from hmjax.errors import BadInputError
-from hmjax.formats.bvh import angles_to_rotation, rotation_to_angles
-from hmjax.formats.smplx import SMPLX_JOINT_NAMES, read_smplx_head, write_smplx_npz
+from hmjax._util.errors import BadInputError
+from hmjax.data.formats.bvh import angles_to_rotation, rotation_to_angles
+from hmjax.data.formats.smplx import SMPLX_JOINT_NAMES, read_smplx_head, write_smplx_npz
 
 PELVIS, SPINE1, SPINE2, SPINE3, NECK, HEAD = 0, 3, 6, 9, 12, 15
 CHAIN = (PELVIS, SPINE1, SPINE2, SPINE3, NECK, HEAD)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from reference import brute_force
 
-from hmjax.inference import (
+from hmjax.jdbn.inference import (
     hmm_expected_stats,
     hmm_filter,
     hmm_posterior_mode,

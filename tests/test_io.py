@@ -25,7 +25,7 @@ def test_round_trip(tmp_path, params):
     assert loaded_meta == meta
     for a, b in zip(loaded, params, strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    header = hmjax.io.read_header(path)
+    header = hmjax.data.formats.model.read_header(path)
     assert header["num_states"] == 4 and header["speech_dim"] == 6 and header["head_dim"] == 3
     # The file is a plain npz, readable without pickle by any numpy.
     with np.load(path, allow_pickle=False) as data:
@@ -122,7 +122,7 @@ def test_bad_model_file_is_a_clear_value_error(tmp_path, params, case):
     problem = BAD_MODEL_FILES[case][1]
     with pytest.raises(ValueError, match=re.escape(f"{path}: ") + ".*" + problem) as err:
         hmjax.load(path)
-    assert isinstance(err.value, hmjax.io.ModelFileError) and err.value.path == path
+    assert isinstance(err.value, hmjax.data.formats.model.ModelFileError) and err.value.path == path
     assert re.search(problem, err.value.problem)
 
 
@@ -178,7 +178,7 @@ def test_compressed_model_files_load(tmp_path, params):
 def test_save_stores_one_float_dtype(tmp_path, params):
     mixed = params._replace(speech_means=np.asarray(params.speech_means, np.float64))
     path = hmjax.save(tmp_path / "mixed.npz", mixed)
-    assert hmjax.io.read_header(path)["dtype"] == "float64"
+    assert hmjax.data.formats.model.read_header(path)["dtype"] == "float64"
     with np.load(path) as data:
         assert {data[f].dtype for f in params._fields} == {np.dtype(np.float64)}
     hmjax.load(path)
@@ -190,5 +190,5 @@ def test_an_unknown_compression_method_is_a_bad_model_file(tmp_path, params):
     at = data.find(b"PK\x01\x02")  # the first central-directory entry; method at +10
     data[at + 10 : at + 12] = (99).to_bytes(2, "little")
     path.write_bytes(bytes(data))
-    with pytest.raises(hmjax.io.ModelFileError, match="compression method 99"):
+    with pytest.raises(hmjax.data.formats.model.ModelFileError, match="compression method 99"):
         hmjax.load(path)

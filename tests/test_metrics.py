@@ -5,7 +5,7 @@ import pytest
 from scipy import stats
 from sklearn.cross_decomposition import CCA
 
-from hmjax.metrics import (
+from hmjax.eval.metrics import (
     first_cca,
     gaussian_kl,
     global_cca,
@@ -118,7 +118,7 @@ def test_kld_gaussian_and_knn_agree_on_gaussian_data(rng):
 
 
 def test_segment_cca_matches_per_utterance_svd(rng):
-    from hmjax.metrics import segment_cca
+    from hmjax.eval.metrics import segment_cca
 
     xs, ys = [], []
     for n in (2, 3, 7, 50, 120):
@@ -148,7 +148,7 @@ def test_segment_cca_matches_per_utterance_svd(rng):
 
 
 def test_cca_against_a_reference_equals_the_list_metrics(rng):
-    from hmjax.metrics import cca_against, pool, reference
+    from hmjax.eval.metrics import cca_against, pool, reference
 
     xs, ys = [], []
     for n in (2, 9, 60, 140):

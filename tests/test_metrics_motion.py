@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy import linalg
 
-from hmjax.metrics import (
+from hmjax.eval.metrics import (
     ACCELERATION_BINS,
     VELOCITY_BINS,
     amplitude_ratio,

@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 from optional_tools import INSTALL, missing, need
 
-from hmjax.tts import festival, marytts
+from hmjax.data.tts import festival, marytts
 
 
 @pytest.fixture

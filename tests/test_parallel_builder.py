@@ -7,10 +7,10 @@ import pytest
 import soundfile as sf
 from optional_tools import require_tts_wheels
 
-from hmjax.corpus import load_folder
-from hmjax.parallel.builder import build_parallel_corpus
-from hmjax.parallel.silence import zero_runs
-from hmjax.tts import synthesize
+from hmjax.data.corpus import load_folder
+from hmjax.data.parallel.builder import build_parallel_corpus
+from hmjax.data.parallel.silence import zero_runs
+from hmjax.data.tts import synthesize
 
 # The default engine and the aligner are PyPI wheels (the ``tts`` extra); CI must have them.
 require_tts_wheels()
@@ -28,7 +28,7 @@ def _natural_corpus(root):
     """'Natural' recordings: slow female espeak plus room noise, head motion at 25 fps."""
     from praatio import textgrid
 
-    from hmjax.parallel.psola import resample
+    from hmjax.data.parallel.psola import resample
 
     root.mkdir()
     rng = np.random.default_rng(0)
@@ -142,6 +142,6 @@ def test_engine_failure_is_reported_per_utterance(tmp_path):
 
 
 def test_speakable_drops_non_speech_tags():
-    from hmjax.parallel.builder import speakable
+    from hmjax.data.parallel.builder import speakable
 
     assert speakable("Well [LAUGHTER] I  <noise> think {sic} so.") == "Well I think so."

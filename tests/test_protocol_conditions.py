@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import hmjax
-from hmjax.adapt import MAPOptions
+from hmjax.jdbn.adapt import MAPOptions
 from hmjax.protocol import Job, make_folds, pack_fold, prepare_fold, simulate_feature_set
 from hmjax.protocol.config import CONDITIONS, Choice, ConditionsConfig
 from hmjax.protocol.train import train_conditions
@@ -81,7 +81,7 @@ def test_train_conditions_trains_each_condition_as_the_paper_says(fold, settings
     _close(models["C2"].params, em(key_c2, parallel, 4, 3))
     for condition, covs, iters in (("C3-1", False, 2), ("C3-2", True, 1)):
         options = MAPOptions(prior_weight=0.5, update_covs=covs, covariance_reg=reg)
-        adapted, _ = hmjax.adapt.adapt(m1, parallel.speech, parallel.head, iters, options)
+        adapted, _ = hmjax.jdbn.adapt.adapt(m1, parallel.speech, parallel.head, iters, options)
         _close(models[condition].params, adapted)
     # C3-1 adapts the means only; C3-2 also the covariances.
     prior = models["M1"].params

@@ -10,7 +10,7 @@ import pytest
 from corpus_fixtures import harmonic, head_curves, write_headpose_csv, write_wav
 from scipy import stats
 
-from hmjax import metrics
+from hmjax.eval import metrics
 from hmjax.protocol import Job, make_folds, prepare_fold, run, simulate_feature_set
 from hmjax.protocol import config as pconfig
 from hmjax.protocol.report import compare, conclusions, conclusions_text, strength, table1

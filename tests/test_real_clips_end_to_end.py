@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import hmjax
-from hmjax.corpus import load_folder
-from hmjax.features import SpeechNormaliser, extract_corpus, fit_speaker_normaliser
+from hmjax.data.corpus import load_folder
+from hmjax.data.features import SpeechNormaliser, extract_corpus, fit_speaker_normaliser
 
 CLIPS = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real-clips"
 pytestmark = pytest.mark.skipif(

@@ -6,7 +6,6 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-import hmjax.results
 from hmjax.protocol import results
 
 
@@ -125,8 +124,3 @@ def test_check_part_accepts_only_complete_parts_of_the_same_config(tmp_path):
     assert not check("a").done and check("a").reason.startswith("unreadable")
     results.write_part(_rows(0), tmp_path, stage="cv", job="a", config_hash="h1")
     assert check("a") == results.PartCheck(False, "no rows")
-
-
-def test_the_old_module_path_is_the_same_module_api():
-    for name in results.__all__:
-        assert getattr(hmjax.results, name) is getattr(results, name), name

@@ -11,12 +11,12 @@ import pyarrow.parquet as pq
 import pytest
 from corpus_fixtures import SR, harmonic, head_curves, vibrato, write_headpose_csv, write_wav
 
-from hmjax.corpus import Corpus, Word
-from hmjax.corpus.build import Candidate, build_corpus
-from hmjax.errors import BadInputError
-from hmjax.features import extract_corpus
-from hmjax.features.audio import read_wav
-from hmjax.features.headmotion import load_head
+from hmjax._util.errors import BadInputError
+from hmjax.data.corpus import Corpus, Word
+from hmjax.data.corpus.build import Candidate, build_corpus
+from hmjax.data.features import extract_corpus
+from hmjax.data.features.audio import read_wav
+from hmjax.data.features.headmotion import load_head
 
 FPS = 120
 START_S, END_S = 1.5, 3.25  # on the 120 fps grid and the 16 kHz sample grid

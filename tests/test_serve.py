@@ -21,13 +21,13 @@ import soundfile as sf
 from jsonschema import Draft202012Validator
 from serve_fixtures import connect, drain, frames_of, http, running_server, serve_model  # noqa: F401
 
-from hmjax.agent import load_speak_model
-from hmjax.agent.motion import expressive, head_motion, speech_features
-from hmjax.features.prosody import frame_count
-from hmjax.stream import HeadMotionStream
-from hmjax.stream.speak import spoken_audio
-from hmjax.synthesis import neutral_pose
-from hmjax.tts.voices import resolve_voice
+from hmjax.data.features.prosody import frame_count
+from hmjax.data.tts.voices import resolve_voice
+from hmjax.jdbn.synthesis import neutral_pose
+from hmjax.live.agent import load_speak_model
+from hmjax.live.agent.motion import expressive, head_motion, speech_features
+from hmjax.live.stream import HeadMotionStream
+from hmjax.live.stream.speak import spoken_audio
 
 TEXT = "Could you please tell me where the station is?"
 ROUNDING = 5e-5 + 1e-6  # angles travel rounded to 1e-4 degrees

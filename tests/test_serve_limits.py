@@ -17,10 +17,10 @@ import pytest
 from serve_fixtures import connect, drain, frames_of, http, running_server, serve_model  # noqa: F401
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 
+from hmjax.data.tts.voices import resolve_voice
+from hmjax.live.stream import HeadMotionStream
+from hmjax.live.stream.speak import spoken_audio
 from hmjax.serve import Limits, ServeConfig, ServeError
-from hmjax.stream import HeadMotionStream
-from hmjax.stream.speak import spoken_audio
-from hmjax.tts.voices import resolve_voice
 
 LIMITS = Limits(
     max_streams=4, idle_s=1.0, max_text_chars=60, max_message_bytes=64 << 10, max_body_bytes=2048

@@ -26,13 +26,13 @@ from speak_fixtures import train_female_model  # noqa: E402
 from speak_fixtures import tts_features as _features  # noqa: E402
 
 import hmjax  # noqa: E402
-from hmjax.agent import MODEL_KIND, SpeakError, speak  # noqa: E402
-from hmjax.agent import cache as speak_cache  # noqa: E402
-from hmjax.agent import defaults as speak_defaults  # noqa: E402
 from hmjax.cli import main as hmjax_main  # noqa: E402
-from hmjax.features import frame_count  # noqa: E402
+from hmjax.data.features import frame_count  # noqa: E402
+from hmjax.data.tts.voices import resolve_voice  # noqa: E402
+from hmjax.live.agent import MODEL_KIND, SpeakError, speak  # noqa: E402
+from hmjax.live.agent import cache as speak_cache  # noqa: E402
+from hmjax.live.agent import defaults as speak_defaults  # noqa: E402
 from hmjax.render import RenderError, read_bvh  # noqa: E402
-from hmjax.tts.voices import resolve_voice  # noqa: E402
 
 FFPROBE = shutil.which("ffprobe")
 TEXT = "Well, I think we should go there tomorrow."
@@ -60,7 +60,7 @@ def test_speak_writes_what_the_pipeline_computes(tmp_path, female_model):
     # Oracle: the same steps by hand on the written speech (silence fill, prosody, the
     # model's voice statistics); speak analyses exactly the audio it writes.
     params, model_meta = hmjax.load(female_model)
-    from hmjax.features import SpeechNormaliser
+    from hmjax.data.features import SpeechNormaliser
 
     norm = SpeechNormaliser.from_dict(model_meta["normalization"])
     z = norm.apply(_features(result.wav), "espeak-en-us+f3")
@@ -100,17 +100,17 @@ def test_text_without_words_is_refused(tmp_path, female_model, text, message):
         speak(text, tmp_path, models=[female_model])
 
 
-@pytest.mark.parametrize("first", ["hmjax", "hmjax.agent.api", "hmjax.speaking"])
+@pytest.mark.parametrize("first", ["hmjax", "hmjax.live.agent.api"])
 def test_hmjax_speak_is_the_function_whichever_import_came_first(first):
-    """``hmjax.speak``, ``hmjax.agent.speak`` and the old ``hmjax.speaking.speak`` are one
-    function, whichever module was imported first."""
+    """``hmjax.speak`` and ``hmjax.live.agent.speak`` are one function, whichever module was
+    imported first."""
     code = (
         f"import {first}\n"
-        "import hmjax, hmjax.agent, hmjax.speaking, inspect\n"
+        "import hmjax, hmjax.live.agent, inspect\n"
         "from hmjax import speak\n"
         "assert inspect.isfunction(speak), type(speak)\n"
-        "assert speak is hmjax.speak is hmjax.agent.speak is hmjax.speaking.speak\n"
-        "assert hmjax.agent.api.speak is speak\n"
+        "assert speak is hmjax.speak is hmjax.live.agent.speak\n"
+        "assert hmjax.live.agent.api.speak is speak\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
@@ -219,15 +219,15 @@ def test_default_model_is_trained_once_and_cached(tmp_path, monkeypatch, capsys)
 @pytest.fixture
 def tts_calls(monkeypatch) -> list:
     """Every TTS call speak makes in the test (the real engine still speaks)."""
-    import hmjax.agent.api
+    import hmjax.live.agent.api
 
-    calls, real = [], hmjax.agent.api.synthesize
+    calls, real = [], hmjax.live.agent.api.synthesize
 
     def recording(*args, **kwargs):
         calls.append(args)
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(hmjax.agent.api, "synthesize", recording)
+    monkeypatch.setattr(hmjax.live.agent.api, "synthesize", recording)
     return calls
 
 
@@ -330,7 +330,7 @@ def test_zero_smoothing_means_raw_output(tmp_path, female_model):
         angles, meta = data["angles"], json.loads(str(data["metadata"]))
     assert meta["smooth_hz"] is None
     params, model_meta = hmjax.load(female_model)
-    from hmjax.features import SpeechNormaliser
+    from hmjax.data.features import SpeechNormaliser
 
     z = SpeechNormaliser.from_dict(model_meta["normalization"]).apply(
         _features(result.wav), "espeak-en-us+f3"
@@ -411,7 +411,7 @@ def test_sigterm_swallowed_by_a_gc_callback_still_leaves_no_output(tmp_path, mon
     """A SIGTERM whose exception Python ignores (it landed in a ``__del__`` or a gc callback,
     as JAX's are) lets the run finish; the command still undoes it and exits 143."""
     import hmjax.cli.speak as cli_speak
-    from hmjax.agent import SpeakResult
+    from hmjax.live.agent import SpeakResult
 
     out = tmp_path / "out"
 

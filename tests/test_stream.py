@@ -16,15 +16,15 @@ require_tts_wheels()
 from speak_fixtures import train_female_model  # noqa: E402
 
 import hmjax  # noqa: E402
-from hmjax.agent import speak  # noqa: E402
-from hmjax.agent.model import load_speak_model  # noqa: E402
 from hmjax.cli import main as hmjax_main  # noqa: E402
-from hmjax.features import SpeechNormaliser, frame_count  # noqa: E402
-from hmjax.features.streaming import StreamingProsody  # noqa: E402
-from hmjax.stream import HeadMotionStream, StreamError  # noqa: E402
-from hmjax.stream.speak import spoken_audio  # noqa: E402
-from hmjax.synthesis import neutral_pose, synthesize  # noqa: E402
-from hmjax.tts.voices import resolve_voice  # noqa: E402
+from hmjax.data.features import SpeechNormaliser, frame_count  # noqa: E402
+from hmjax.data.features.streaming import StreamingProsody  # noqa: E402
+from hmjax.data.tts.voices import resolve_voice  # noqa: E402
+from hmjax.jdbn.synthesis import neutral_pose, synthesize  # noqa: E402
+from hmjax.live.agent import speak  # noqa: E402
+from hmjax.live.agent.model import load_speak_model  # noqa: E402
+from hmjax.live.stream import HeadMotionStream, StreamError  # noqa: E402
+from hmjax.live.stream.speak import spoken_audio  # noqa: E402
 
 TEXT = "Well, I think we should go there tomorrow, if the weather holds."
 
@@ -218,10 +218,10 @@ def test_cli_refuses_bad_stream_options(female_model, capsys):
 
 
 def test_speak_expressiveness(female_model, audio, tmp_path, monkeypatch):
-    import hmjax.agent.api
+    import hmjax.live.agent.api
 
     pcm, rate = audio  # the same speech each time (espeak's output varies from call to call)
-    monkeypatch.setattr(hmjax.agent.api, "_spoken", lambda text, voice: (pcm / 32768.0, rate))
+    monkeypatch.setattr(hmjax.live.agent.api, "_spoken", lambda text, voice: (pcm / 32768.0, rate))
     params, _ = hmjax.load(female_model)
     neutral = neutral_pose(params)
     runs = {}
@@ -232,5 +232,5 @@ def test_speak_expressiveness(female_model, audio, tmp_path, monkeypatch):
             assert json.loads(str(data["metadata"]))["expressiveness"] == e
     np.testing.assert_allclose(runs[0.0], np.broadcast_to(neutral, runs[0.0].shape), atol=1e-4)
     np.testing.assert_allclose(runs[2.5] - neutral, 2.5 * (runs[1.0] - neutral), atol=1e-3)
-    with pytest.raises(hmjax.agent.SpeakError, match="expressiveness"):
+    with pytest.raises(hmjax.live.agent.SpeakError, match="expressiveness"):
         speak(TEXT, tmp_path / "bad", models=[female_model], video=False, expressiveness=11)

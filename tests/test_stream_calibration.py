@@ -9,15 +9,15 @@ from optional_tools import require_tts_wheels
 
 require_tts_wheels()
 
-from hmjax.agent.calibration import offline_gain, training_data  # noqa: E402
-from hmjax.agent.defaults import default_model  # noqa: E402
-from hmjax.agent.model import load_speak_model  # noqa: E402
-from hmjax.features import SpeechNormaliser  # noqa: E402
+from hmjax.data.features import SpeechNormaliser  # noqa: E402
+from hmjax.data.simulated import generate_demo_corpus  # noqa: E402
+from hmjax.data.tts.voices import resolve_voice  # noqa: E402
+from hmjax.jdbn.synthesis import synthesize  # noqa: E402
+from hmjax.live.agent.calibration import offline_gain, training_data  # noqa: E402
+from hmjax.live.agent.defaults import default_model  # noqa: E402
+from hmjax.live.agent.model import load_speak_model  # noqa: E402
+from hmjax.live.stream import HeadMotionStream, MotionPipeline  # noqa: E402
 from hmjax.protocol import load_feature_set  # noqa: E402
-from hmjax.simulated import generate_demo_corpus  # noqa: E402
-from hmjax.stream import HeadMotionStream, MotionPipeline  # noqa: E402
-from hmjax.synthesis import synthesize  # noqa: E402
-from hmjax.tts.voices import resolve_voice  # noqa: E402
 
 
 @pytest.mark.slow

@@ -10,11 +10,11 @@ from reference import random_params, sample
 from scipy.signal import butter, group_delay, lfilter, lfilter_zi
 
 import hmjax
-from hmjax.emissions import emission_log_probs
-from hmjax.inference import hmm_filter
-from hmjax.stream import CausalLowpass, FixedLagSmoother, MotionPipeline, fixed_lag_mmse
-from hmjax.stream.api import stream_gain
-from hmjax.synthesis import synthesize
+from hmjax.jdbn.emissions import emission_log_probs
+from hmjax.jdbn.inference import hmm_filter
+from hmjax.jdbn.synthesis import synthesize
+from hmjax.live.stream import CausalLowpass, FixedLagSmoother, MotionPipeline, fixed_lag_mmse
+from hmjax.live.stream.api import stream_gain
 
 
 @pytest.fixture(scope="module")
@@ -147,7 +147,7 @@ def test_stream_gain_restores_the_recorded_amplitude_on_held_out_sequences():
 
 
 def test_compiled_once_per_lag_not_per_push(model):
-    from hmjax.stream.smoother import lag_step
+    from hmjax.live.stream.smoother import lag_step
 
     params, x = model
     s = FixedLagSmoother(params, 17)  # a lag no other test here uses

@@ -14,8 +14,7 @@ from study_fixtures import chromium, play, serving, write_folder_corpus
 
 from hmjax.cli.study import build as build_command
 from hmjax.protocol import simulate_feature_set
-from hmjax.protocol.conditions import Settings
-from hmjax.protocol.config import ConditionsConfig, TrainConfig
+from hmjax.protocol.config import ConditionsConfig, Settings, TrainConfig
 from hmjax.study import build
 from hmjax.study.layout import StudyError, load_study
 

@@ -1,11 +1,11 @@
-"""Subtitle and transcript readers (hmjax.formats.subtitles) on small files of each format."""
+"""Subtitle and transcript readers (hmjax.data.formats.subtitles) on small files of each format."""
 
 from __future__ import annotations
 
 import pytest
 
-from hmjax.errors import BadInputError
-from hmjax.formats.subtitles import (
+from hmjax._util.errors import BadInputError
+from hmjax.data.formats.subtitles import (
     Cue,
     clean_cue_text,
     parse_srt,

@@ -6,7 +6,7 @@ import pytest
 from reference import random_params, sample
 
 import hmjax
-from hmjax.synthesis import lowpass
+from hmjax.jdbn.synthesis import lowpass
 
 
 @pytest.fixture
@@ -128,7 +128,7 @@ def sample_speech(rng, truth, length):
 
 def test_head_posterior_moments_are_the_mixture_moments(model):
     params, speech, _ = model
-    means, covs = hmjax.synthesis.head_posterior_moments(params, speech)
+    means, covs = hmjax.jdbn.synthesis.head_posterior_moments(params, speech)
     mu, sigma = np.asarray(params.head_means, np.float64), np.asarray(params.head_covs, np.float64)
     for m, v, g in zip(means, covs, hmjax.posteriors(params, speech), strict=True):
         g = np.asarray(g, np.float64)
@@ -151,7 +151,7 @@ def test_mmse_residual_is_reproducible_and_centred_on_mmse(model):
     n = 64
     draws = [hmjax.synthesize(params, speech, "mmse_residual", jax.random.key(i)) for i in range(n)]
     mmse = hmjax.synthesize(params, speech)
-    _, covs = hmjax.synthesis.head_posterior_moments(params, speech)
+    _, covs = hmjax.jdbn.synthesis.head_posterior_moments(params, speech)
     for i, (m, v) in enumerate(zip(mmse, covs, strict=True)):
         mean = np.mean([d[i] for d in draws], axis=0)
         sd = np.sqrt(np.diagonal(v, axis1=1, axis2=2))
@@ -188,7 +188,7 @@ def test_mmse_residual_spread_and_smoothness_on_a_sticky_two_state_model(rng):
     speech, _ = sample_speech(rng, truth, 12_000)
     key = jax.random.key(5)
     h = hmjax.synthesize(params, speech, "mmse_residual", key)[0]
-    m = hmjax.synthesis.head_posterior_moments(params, speech)[0][0]  # the MMSE mean
+    m = hmjax.jdbn.synthesis.head_posterior_moments(params, speech)[0][0]  # the MMSE mean
     # Oracle for V_t in numpy: with two states m_t = mu_0 + g_t (mu_1 - mu_0) gives the
     # posterior g_t = p(z_t = 1 | speech), hence the mixture covariance.
     mu, sigma = truth.head_means, truth.head_covs
@@ -230,14 +230,14 @@ def test_neutral_pose_is_the_stationary_head_mean():
         np.stack([np.eye(3)] * 2),
     )
     pi = np.array([b, a]) / (a + b)  # closed form of the 2-state chain, not initial_probs
-    np.testing.assert_allclose(hmjax.synthesis.neutral_pose(params), pi @ mu, rtol=1e-5)
+    np.testing.assert_allclose(hmjax.jdbn.synthesis.neutral_pose(params), pi @ mu, rtol=1e-5)
     # A reducible chain (identity) has no unique stationary distribution: it stays where
     # it starts, so the long-run mix is initial_probs.
     stuck = params._replace(transition_matrix=np.eye(2))
-    np.testing.assert_allclose(hmjax.synthesis.neutral_pose(stuck), [0.9, 0.1] @ mu, rtol=1e-5)
+    np.testing.assert_allclose(hmjax.jdbn.synthesis.neutral_pose(stuck), [0.9, 0.1] @ mu, rtol=1e-5)
     # A periodic chain alternates: the long-run mix is uniform.
     flip = params._replace(transition_matrix=np.array([[0.0, 1.0], [1.0, 0.0]]))
-    np.testing.assert_allclose(hmjax.synthesis.neutral_pose(flip), mu.mean(0), rtol=1e-5)
+    np.testing.assert_allclose(hmjax.jdbn.synthesis.neutral_pose(flip), mu.mean(0), rtol=1e-5)
 
 
 @pytest.mark.parametrize("method", ["mmse", "mmse_residual"])
@@ -248,7 +248,7 @@ def test_gain_scales_about_the_neutral_pose(model, method):
     same = hmjax.synthesize(params, speech, method, key, smooth_hz=4.0, gain=1.0)
     for x, y in zip(base, same, strict=True):
         np.testing.assert_array_equal(x, y)  # gain 1: exactly the ungained output
-    neutral = hmjax.synthesis.neutral_pose(params)
+    neutral = hmjax.jdbn.synthesis.neutral_pose(params)
     zero = hmjax.synthesize(params, speech, method, key, smooth_hz=4.0, gain=0.0)
     for x in zero:
         np.testing.assert_allclose(x, np.broadcast_to(neutral, x.shape), rtol=1e-6, atol=1e-6)
@@ -263,18 +263,20 @@ def test_gain_scales_about_the_neutral_pose(model, method):
 
 def test_calibrated_gain_restores_the_original_amplitude(model):
     params, speech, head = model
-    g = hmjax.synthesis.calibrate_gain(params, speech, head)
+    g = hmjax.jdbn.synthesis.calibrate_gain(params, speech, head)
     assert g.shape == (3,) and np.all(g > 1)  # MMSE shrinks the motion
     out = np.concatenate(hmjax.synthesize(params, speech, gain=g))
     np.testing.assert_allclose(out.std(0), np.concatenate(head).std(0), rtol=1e-6)
     key = jax.random.key(7)
-    g = hmjax.synthesis.calibrate_gain(params, speech, head, "mmse_residual", key, smooth_hz=5.0)
+    g = hmjax.jdbn.synthesis.calibrate_gain(
+        params, speech, head, "mmse_residual", key, smooth_hz=5.0
+    )
     out = hmjax.synthesize(params, speech, "mmse_residual", key, smooth_hz=5.0, gain=g)
     np.testing.assert_allclose(np.concatenate(out).std(0), np.concatenate(head).std(0), rtol=1e-5)
     # max_frames keeps whole leading utterances (lengths 80, 120, 45: 150 frames -> one).
-    first = hmjax.synthesis.calibrate_gain(params, speech[:1], head[:1])
+    first = hmjax.jdbn.synthesis.calibrate_gain(params, speech[:1], head[:1])
     np.testing.assert_allclose(
-        hmjax.synthesis.calibrate_gain(params, speech, head, max_frames=150), first, rtol=1e-12
+        hmjax.jdbn.synthesis.calibrate_gain(params, speech, head, max_frames=150), first, rtol=1e-12
     )
 
 
@@ -283,6 +285,6 @@ def test_calibrated_gain_is_one_on_an_axis_the_synthesis_never_moves(rng):
     truth.head_means[:, 1] = 2.5
     params = hmjax.make_params(*truth)
     speech, head = sample_speech(rng, truth, 400)
-    g = hmjax.synthesis.calibrate_gain(params, speech, head)
+    g = hmjax.jdbn.synthesis.calibrate_gain(params, speech, head)
     assert g[1] == 1.0
     assert g[0] > 1 and g[2] > 1

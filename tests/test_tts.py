@@ -13,9 +13,9 @@ import parselmouth
 import pytest
 from optional_tools import missing, require_tts_wheels
 
-from hmjax.parallel.forced import force_align
-from hmjax.parallel.psola import AlignmentError
-from hmjax.tts import TTSError, festival, marytts, synthesize, synthesize_many
+from hmjax.data.parallel.forced import force_align
+from hmjax.data.parallel.psola import AlignmentError
+from hmjax.data.tts import TTSError, festival, marytts, synthesize, synthesize_many, tokenize
 
 # The default engine and the aligner are PyPI wheels (the ``tts`` extra); CI must have them.
 require_tts_wheels()
@@ -41,7 +41,7 @@ def check_timings(waveform, sr, words, text):
     assert waveform.dtype == np.float32 and waveform.ndim == 1
     assert isinstance(sr, int) and sr >= 16000
     duration = waveform.size / sr
-    assert [w for w, _, _ in words] == [t.word for t in __import__("hmjax.tts").tts.tokenize(text)]
+    assert [w for w, _, _ in words] == [t.word for t in tokenize(text)]
     times = np.array([(s, e) for _, s, e in words])
     assert (times[:, 1] > times[:, 0]).all(), f"zero-length word in {words}"
     assert (np.diff(times.ravel()) >= -1e-9).all(), f"not monotone: {words}"
@@ -256,7 +256,7 @@ def test_oov_word_is_reported_or_pronounced():
 
 
 def test_espeak_phoneme_without_cmu_equivalent_is_reported():
-    from hmjax.parallel.forced import espeak_to_cmu
+    from hmjax.data.parallel.forced import espeak_to_cmu
 
     assert espeak_to_cmu(["h", "@", "l", "'oU"]) == "HH AH L OW"
     with pytest.raises(AlignmentError, match="'Q!' has no CMU equivalent"):
@@ -264,8 +264,8 @@ def test_espeak_phoneme_without_cmu_equivalent_is_reported():
 
 
 def test_voice_names_folders_and_genders():
-    from hmjax.parallel import builder
-    from hmjax.tts import DEFAULT_VOICES, resolve_voice, voice_folder, voice_gender
+    from hmjax.data.parallel import builder
+    from hmjax.data.tts import DEFAULT_VOICES, resolve_voice, voice_folder, voice_gender
 
     male, female = (resolve_voice(g) for g in ("male", "female"))
     assert (male.backend, female.backend) == ("espeak", "espeak")

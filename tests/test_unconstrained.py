@@ -9,10 +9,10 @@ from jax.test_util import check_grads
 from reference import brute_force, emission_table, random_params, sample
 
 import hmjax
-from hmjax.batching import Batch
-from hmjax.emissions import emission_log_probs
-from hmjax.inference import hmm_filter
-from hmjax.unconstrained import (
+from hmjax.jdbn.batching import Batch
+from hmjax.jdbn.emissions import emission_log_probs
+from hmjax.jdbn.inference import hmm_filter
+from hmjax.jdbn.unconstrained import (
     UnconstrainedParams,
     batch_covariance_floor,
     conditional_loglik,

@@ -1,4 +1,4 @@
-"""Corpora from talking-head video (hmjax.video): quality control, smoothing, and the
+"""Corpora from talking-head video (hmjax.data.video): quality control, smoothing, and the
 end-to-end build on a folder of one good video, one without audio, one without a face, one
 with noise for audio and one truncated file (cut from ../shared/data/real-pool)."""
 
@@ -16,7 +16,7 @@ import pytest
 import soundfile as sf
 from optional_tools import missing, video_missing
 
-from hmjax.video import QualityLimits, assess_track, build_corpus, lowpass_angles
+from hmjax.data.video import QualityLimits, assess_track, build_corpus, lowpass_angles
 
 REAL_POOL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real-pool"
 SOURCE = REAL_POOL / "EDTalk-uncrop_Obama.mp4"  # 25 fps, 450x450, one face, English speech
@@ -114,7 +114,7 @@ def _require_video_tools():
 
 
 def _ffmpeg(*args):
-    from hmjax.features.video import ffmpeg_exe
+    from hmjax.data.features.video import ffmpeg_exe
 
     subprocess.run([ffmpeg_exe(), "-loglevel", "error", "-y", *args], check=True)
 
@@ -167,7 +167,7 @@ def test_four_files_one_utterance_set_three_report_lines(built, videos):
 
 
 def test_load_folder_reads_the_output(built):
-    from hmjax.corpus import load_folder
+    from hmjax.data.corpus import load_folder
 
     corpus = load_folder(built.out_dir, progress=False)
     assert sorted(u.id for u in corpus) == sorted(u.name for u in built.utterances)
@@ -181,7 +181,7 @@ def test_load_folder_reads_the_output(built):
 def test_outputs_match_the_video(built, videos):
     """Oracles: the wav is the video's audio at the utterance's times, the head-pose rows
     are the raw track's frames at their own times (minus the start)."""
-    from hmjax.features.video import read_video_audio
+    from hmjax.data.features.video import read_video_audio
 
     audio, sr = read_video_audio(videos / "good.mp4", 16000)
     track = pd.read_csv(built.out_dir / "video-tracks" / "good.track.csv")
@@ -274,7 +274,7 @@ def test_faceless_second_splits_the_take(videos, tmp_path):
 
 
 def test_long_audio_is_recognised_in_chunks_cut_at_pauses():
-    from hmjax.video.transcribe import chunk_bounds
+    from hmjax.data.video.transcribe import chunk_bounds
 
     sr = 1000
     x = np.random.default_rng(0).normal(0, 0.1, 70 * sr)
@@ -296,7 +296,7 @@ def test_long_audio_is_recognised_in_chunks_cut_at_pauses():
 
 
 def test_transcript_lookup_order(tmp_path):
-    from hmjax.video.transcribe import find_transcript
+    from hmjax.data.video.transcribe import find_transcript
 
     video = tmp_path / "v" / "clip.mp4"
     video.parent.mkdir()
@@ -330,7 +330,7 @@ def test_spawned_workers_give_the_same_corpus(built, videos, tmp_path):
 
 def test_cli_transcripts_folder_and_speaker(videos, tmp_path, capsys):
     from hmjax.cli import main
-    from hmjax.formats.speakers_csv import read_speakers
+    from hmjax.data.formats.speakers_csv import read_speakers
 
     texts = tmp_path / "texts"
     texts.mkdir()

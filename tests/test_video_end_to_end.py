@@ -46,7 +46,7 @@ def test_video_to_corpus_to_protocol_to_speak(tmp_path):
             missing(f"{module} is not installed (pip install 'hmjax[tts]')")
     if not REAL_POOL.is_dir():
         pytest.skip(f"real videos not found at {REAL_POOL} (a fresh clone has no ../shared)")
-    from hmjax.features.video import ffmpeg_exe
+    from hmjax.data.features.video import ffmpeg_exe
 
     videos = tmp_path / "videos"
     videos.mkdir()
@@ -57,7 +57,7 @@ def test_video_to_corpus_to_protocol_to_speak(tmp_path):
     subprocess.run([*cut, str(videos / "interview.mp4")], check=True)
     corpus = tmp_path / "corpus"
     _ok(_hmjax("corpus", "from-video", str(videos), "--out", str(corpus), "--quiet"))
-    loaded = hmjax.corpus.load_folder(corpus, progress=False)
+    loaded = hmjax.data.corpus.load_folder(corpus, progress=False)
     assert len(loaded) >= 5 and not loaded.excluded
     assert len(loaded.speakers) == 5  # one per video (no --speaker)
     _ok(_hmjax("corpus", "parallel", str(corpus), "--quiet", "--num-workers", "2"))

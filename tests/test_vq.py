@@ -7,7 +7,7 @@ from reference import random_params, sample
 from sklearn.cluster import KMeans
 
 import hmjax
-from hmjax.vq import lbg
+from hmjax.jdbn.vq import lbg
 
 
 @pytest.mark.parametrize("k", [16, 18, 5])

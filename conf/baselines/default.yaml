@@ -1,7 +1,7 @@
 # The baselines scored beside the conditions (eval.baselines): still, wobbler, shuffled,
 # original. The wobbler is the procedural generator of robot and avatar projects:
 # per-axis sinusoids (pitch, yaw, roll) gated by speech activity, i.e. the speaker-
-# normalised intensity the features compute (hmjax.baselines.WobblerParams).
+# normalised intensity the features compute (hmjax.eval.baselines.WobblerParams).
 _target_: hmjax.protocol.config.BaselinesConfig
 wobbler:
   amplitude: [4.5, 7.5, 2.0]       # degrees

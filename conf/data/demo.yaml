@@ -1,4 +1,4 @@
-# The SIMULATED demo corpus (hmjax.simulated), generated on first use, with its parallel
+# The SIMULATED demo corpus (hmjax.data.simulated), generated on first use, with its parallel
 # corpus (espeak-ng voices en-us and en-us+f3). Results are labelled "simulated".
 _target_: hmjax.protocol.config.DataConfig
 source: demo

@@ -11,5 +11,5 @@ voices: []
 sessions: []  # speakers to keep (session = speaker id), empty: all
 max_utterances: null
 folds: auto  # speaker
-reader: {}   # options of hmjax.corpus.load_genea
+reader: {}   # options of hmjax.data.corpus.load_genea
 label: null

@@ -11,6 +11,6 @@ voices: []
 sessions: []
 max_utterances: null
 folds: auto  # session: one fold per session
-# Reader options (hmjax.corpus.load_iemocap), e.g. +data.reader.exclude=/path/overlapped.txt
+# Reader options (hmjax.data.corpus.load_iemocap), e.g. +data.reader.exclude=/path/overlapped.txt
 reader: {}
 label: null

@@ -10,5 +10,5 @@ voices: []
 sessions: []  # speakers to keep, empty: all
 max_utterances: null
 folds: auto  # speaker
-reader: {}   # options of hmjax.corpus.load_beat2
+reader: {}   # options of hmjax.data.corpus.load_beat2
 label: null

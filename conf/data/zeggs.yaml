@@ -11,5 +11,5 @@ voices: []
 sessions: []
 max_utterances: null
 folds: auto  # take
-reader: {}   # options of hmjax.corpus.load_zeggs
+reader: {}   # options of hmjax.data.corpus.load_zeggs
 label: null

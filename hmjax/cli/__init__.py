@@ -95,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     if devices:
-        from hmjax.devices import set_host_device_count
+        from hmjax._util.devices import set_host_device_count
 
         set_host_device_count(devices)
     name, _, attribute = modules[path].partition(":")

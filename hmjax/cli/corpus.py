@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from hmjax.corpus.load import LAYOUTS, load_corpus
+from hmjax.data.corpus.load import LAYOUTS, load_corpus
 
 __all__ = ["add_arguments", "run"]
 
@@ -18,7 +18,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--layout",
         choices=("auto", *LAYOUTS),
         default="auto",
-        help="corpus layout (auto: detected from ROOT, see hmjax.corpus.detect_layout)",
+        help="corpus layout (auto: detected from ROOT, see hmjax.data.corpus.detect_layout)",
     )
     parser.add_argument(
         "--sessions",

@@ -6,9 +6,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from hmjax.corpus.load import LAYOUTS, load_corpus
-from hmjax.parallel.builder import build_parallel_corpus
-from hmjax.tts import BACKENDS, DEFAULT_VOICES
+from hmjax.data.corpus.load import LAYOUTS, load_corpus
+from hmjax.data.parallel.builder import build_parallel_corpus
+from hmjax.data.tts import BACKENDS, DEFAULT_VOICES
 
 __all__ = ["add_arguments", "run"]
 

@@ -10,7 +10,7 @@ import argparse
 import os
 import sys
 
-from hmjax.tts.voices import EXAMPLES
+from hmjax.data.tts.voices import EXAMPLES
 
 __all__ = ["add_arguments", "run"]
 

@@ -1,6 +1,6 @@
 """``hmjax corpus demo --out DIR``: write the SIMULATED IEMOCAP-shaped demo corpus.
 
-The corpus is :func:`hmjax.simulated.generate_demo_corpus`'s; this module parses the
+The corpus is :func:`hmjax.data.simulated.generate_demo_corpus`'s; this module parses the
 options and prints the summary.
 """
 
@@ -11,7 +11,7 @@ import math
 import sys
 from pathlib import Path
 
-from hmjax.simulated import DEFAULT_PARALLEL_VOICES, DemoCorpusError, generate_demo_corpus
+from hmjax.data.simulated import DEFAULT_PARALLEL_VOICES, DemoCorpusError, generate_demo_corpus
 
 __all__ = ["add_arguments", "run"]
 

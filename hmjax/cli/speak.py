@@ -1,6 +1,6 @@
 """``hmjax speak "TEXT" --out DIR``: speech, head motion (npz + BVH) and a head video.
 
-Options are parsed here; the work is :func:`hmjax.agent.speak`. SIGTERM is turned into an
+Options are parsed here; the work is :func:`hmjax.live.agent.speak`. SIGTERM is turned into an
 exception in the main thread, so the staged output is removed before the process exits.
 """
 
@@ -14,8 +14,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from hmjax.agent import CONDITIONS, DEFAULT_MINUTES, SpeakError, speak
-from hmjax.tts.voices import EXAMPLES
+from hmjax.data.tts.voices import EXAMPLES
+from hmjax.live.agent import CONDITIONS, DEFAULT_MINUTES, SpeakError, speak
 
 __all__ = ["add_arguments", "run"]
 
@@ -191,11 +191,11 @@ def _run_stream(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from hmjax.agent.motion import save_motion
-    from hmjax.stream import HeadMotionStream, StreamError
-    from hmjax.stream.speak import speak_stream
-    from hmjax.tts import TTSError
-    from hmjax.tts.voices import resolve_voice
+    from hmjax.data.tts import TTSError
+    from hmjax.data.tts.voices import resolve_voice
+    from hmjax.live.agent.motion import save_motion
+    from hmjax.live.stream import HeadMotionStream, StreamError
+    from hmjax.live.stream.speak import speak_stream
 
     if len(args.model) > 1 or args.condition or args.separate:
         print(

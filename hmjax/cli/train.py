@@ -6,10 +6,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from hmjax.agent.train import train_corpus_models
-from hmjax.corpus.load import LAYOUTS
-from hmjax.tts import TTSError
-from hmjax.tts.voices import resolve_voice
+from hmjax.data.corpus.load import LAYOUTS
+from hmjax.data.tts import TTSError
+from hmjax.data.tts.voices import resolve_voice
+from hmjax.live.agent.train import train_corpus_models
 
 __all__ = ["add_arguments", "run"]
 

@@ -42,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Build, print one line per video; 0 when at least one utterance is in the corpus, 1
     otherwise, 2 (one line on stderr) for a missing input or a bad option value."""
-    from hmjax.video import build_corpus
+    from hmjax.data.video import build_corpus
 
     if args.num_workers is not None and args.num_workers < 1:
         print("hmjax corpus from-video: --num-workers must be >= 1", file=sys.stderr)

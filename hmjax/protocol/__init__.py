@@ -17,8 +17,8 @@ Hydra groups instantiate; each condition's K and iterations), :mod:`~hmjax.proto
 :mod:`~hmjax.protocol.grid` (Figure 2's grid), :mod:`~hmjax.protocol.results` (parquet
 parts), :mod:`~hmjax.protocol.report` (Table 1, t-tests, Figure 2, trajectories),
 :mod:`~hmjax.protocol.run` (jobs writing parquet parts), :mod:`~hmjax.protocol.apps`
-(the Hydra entry points). :mod:`~hmjax.protocol.conditions` describes the five
-conditions and re-exports the training and scoring names.
+(the Hydra entry points). The five conditions are listed in
+:data:`hmjax.protocol.config.CONDITIONS`.
 """
 
 from hmjax.protocol.config import ConditionsConfig, Settings

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from typing import NamedTuple
 
-from hmjax.baselines import WobblerParams
+from hmjax.eval.baselines import WobblerParams
 
 __all__ = [
     "CONDITIONS",
@@ -36,7 +36,7 @@ __all__ = [
     "synthesis_label",
 ]
 
-#: Corpus releases read by their own reader of :mod:`hmjax.corpus` (source = layout name).
+#: Corpus releases read by their own reader of :mod:`hmjax.data.corpus` (source = layout name).
 RELEASES = ("iemocap", "beat", "genea", "zeggs", "beat2")
 SOURCES = ("demo", "folder", "simulated_features", *RELEASES)
 #: How CV folds are made (:func:`hmjax.protocol.folds.make_folds`).
@@ -62,7 +62,7 @@ class SynthesisSpec(NamedTuple):
     an optional calibrated gain. Its label is ``METHOD[+lpHZ][+scaled]``: ``mmse`` (the
     paper's), ``mmse+lp4`` (4 Hz zero-phase low-pass), ``mmse+lp4+scaled`` (deviations from
     the model's neutral pose scaled per axis so that the training speech's synthesized
-    motion has the training head's std, :func:`hmjax.synthesis.calibrate_gain`)."""
+    motion has the training head's std, :func:`hmjax.jdbn.synthesis.calibrate_gain`)."""
 
     method: str
     smooth_hz: float | None = None
@@ -75,7 +75,7 @@ class SynthesisSpec(NamedTuple):
     @classmethod
     def parse(cls, label: str) -> SynthesisSpec:
         """The spec of a label (``ValueError`` naming the bad part)."""
-        from hmjax.synthesis import METHODS
+        from hmjax.jdbn.synthesis import METHODS
 
         method, *mods = str(label).split("+")
         if method not in METHODS:
@@ -278,8 +278,8 @@ class ModelConfig:
         select: ``paper`` (the K and iterations of ``conditions``) or ``grid`` (the
             validation grid's best, see :func:`hmjax.protocol.select_from_grid`).
         grid_states: state counts of the grid (paper's Figure 2: 8-26 step 2).
-        covariance_reg: covariance floor scale (:func:`hmjax.em.m_step`).
-        synthesis: Table 1's synthesis method, one of :data:`hmjax.synthesis.METHODS`
+        covariance_reg: covariance floor scale (:func:`hmjax.jdbn.em.m_step`).
+        synthesis: Table 1's synthesis method, one of :data:`hmjax.jdbn.synthesis.METHODS`
             (``mmse``, the paper's; ``viterbi``, ``sample``, ``mmse_residual``).
         smooth_hz: the zero-phase low-pass of Table 1's synthesized angles (default 4 Hz,
             as ``hmjax speak``; ``None``: raw, a step function at state changes).
@@ -295,7 +295,7 @@ class ModelConfig:
         object.__setattr__(self, "grid_states", tuple(int(k) for k in self.grid_states))
         if self.select not in ("paper", "grid"):
             raise ValueError(f"model.select must be 'paper' or 'grid', got {self.select!r}")
-        from hmjax.synthesis import METHODS
+        from hmjax.jdbn.synthesis import METHODS
 
         if not self.grid_states or min(self.grid_states) < 1:
             raise ValueError(f"model.grid_states must be state counts >= 1, got {self.grid_states}")
@@ -337,7 +337,7 @@ class TrainConfig:
 
 @dataclass(frozen=True)
 class AdaptConfig:
-    r"""MAP adaptation (Sec. 4.3; :class:`hmjax.adapt.MAPOptions`); the iterations of C3-1
+    r"""MAP adaptation (Sec. 4.3; :class:`hmjax.jdbn.adapt.MAPOptions`); the iterations of C3-1
     and C3-2 are in :class:`ConditionsConfig`.
 
     Attributes:
@@ -358,7 +358,7 @@ class AdaptConfig:
     grid_iters: int = 6
 
     def __post_init__(self):
-        from hmjax.adapt import MAPOptions
+        from hmjax.jdbn.adapt import MAPOptions
 
         MAPOptions(
             self.prior_weight,
@@ -393,7 +393,7 @@ class EvalConfig:
         synthesis_conditions: the conditions whose synthesis variants are compared.
         mismatched_pairs: the mismatched-pairs baselines average over every ordered
             pairing of test utterances, or over this many random ones when there are more
-            (:func:`hmjax.metrics.mismatched_cca`).
+            (:func:`hmjax.eval.metrics.mismatched_cca`).
         diversity_draws: draws of a random synthesis per test part, for ``diversity``.
     """
 
@@ -456,7 +456,7 @@ class BaselinesConfig:
     """Settings of the baselines (``conf/baselines/``).
 
     Attributes:
-        wobbler: the fields of :class:`hmjax.baselines.WobblerParams` (the procedural
+        wobbler: the fields of :class:`hmjax.eval.baselines.WobblerParams` (the procedural
             wobbler's amplitudes, frequencies and speech gate); missing ones keep their
             defaults.
     """
@@ -511,8 +511,8 @@ class Settings:
     progress: bool = True
 
     def map_options(self, update_covs: bool):
-        """The :class:`hmjax.adapt.MAPOptions` of C3-1 (``update_covs=False``) or C3-2."""
-        from hmjax.adapt import MAPOptions
+        """The :class:`hmjax.jdbn.adapt.MAPOptions` of C3-1 (``update_covs=False``) or C3-2."""
+        from hmjax.jdbn.adapt import MAPOptions
 
         return MAPOptions(
             prior_weight=self.adapt.prior_weight,

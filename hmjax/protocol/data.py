@@ -8,10 +8,10 @@ which shares the original head motion. Normalisation is fitted per fold
 
 Sources:
 
-- :func:`load_feature_set`: a corpus of any layout :func:`hmjax.corpus.load_corpus` reads
+- :func:`load_feature_set`: a corpus of any layout :func:`hmjax.data.corpus.load_corpus` reads
   (the SIMULATED demo corpus, a folder, IEMOCAP, BEAT, GENEA, ZEGGS, BEAT2) and its
-  parallel corpus as :func:`hmjax.parallel.builder.build_parallel_corpus` writes it;
-  features through :func:`hmjax.features.extract_corpus` (cached).
+  parallel corpus as :func:`hmjax.data.parallel.builder.build_parallel_corpus` writes it;
+  features through :func:`hmjax.data.features.extract_corpus` (cached).
 - :func:`simulate_feature_set`: features sampled from a random jDBN plus a fixed per-voice
   distortion playing "TTS prosody", for tests and the protocol benchmark (labelled
   ``simulated-features``); no audio involved.
@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from hmjax.formats.names import safe_name
+from hmjax.data.formats.names import safe_name
 
 __all__ = ["FeatureSet", "load_feature_set", "merge_feature_sets", "simulate_feature_set"]
 
@@ -118,14 +118,14 @@ def load_feature_set(
     """Load a corpus and its parallel corpus into a :class:`FeatureSet`.
 
     Args:
-        root: the natural corpus, read with :func:`hmjax.corpus.load_corpus`.
+        root: the natural corpus, read with :func:`hmjax.data.corpus.load_corpus`.
         parallel_root: the parallel corpus (``ROOT/parallel`` for the demo corpus, else
             ``ROOT-parallel``, where ``hmjax corpus parallel ROOT`` writes it); every
             sub-folder with a ``speakers.csv`` is a voice.
         layout: the corpus layout (``folder``, ``iemocap``, ``beat`` ...;
-            :data:`hmjax.corpus.LAYOUTS`).
+            :data:`hmjax.data.corpus.LAYOUTS`).
         reader_options: more options of the layout's reader (e.g. IEMOCAP ``exclude``).
-        sessions: keep these sessions only (:func:`hmjax.corpus.load_corpus`: IEMOCAP
+        sessions: keep these sessions only (:func:`hmjax.data.corpus.load_corpus`: IEMOCAP
             ``1``/``"Session1"``, BEAT/BEAT2/GENEA speakers, else session names); empty: all.
         max_utterances: keep at most this many utterances, dealt in turn from each speaker
             so every fold keeps data (the others are listed as excluded); ``None``: all.
@@ -146,8 +146,8 @@ def load_feature_set(
         FileNotFoundError: ``root`` or ``parallel_root`` is missing, or it holds no voice.
         ValueError: an unknown layout or reader option, or no usable utterance.
     """
-    from hmjax.corpus import load_corpus, load_folder
-    from hmjax.features import extract_corpus
+    from hmjax.data.corpus import load_corpus, load_folder
+    from hmjax.data.features import extract_corpus
 
     root = Path(root)
     if not root.is_dir():

@@ -5,7 +5,7 @@ speaker-disjoint train/validation split, and Table 1 comes from cross-validation
 folds share no speaker (IEMOCAP: one session, i.e. two speakers, per fold). Every
 normaliser is fitted on the training part only (Sec. 3.2 speaker normalisation; Sec. 4.1
 per-voice synthetic normalisation, fitted again per fold with
-:func:`hmjax.features.fit_synthetic_normaliser`, not the corpus-wide one the parallel
+:func:`hmjax.data.features.fit_synthetic_normaliser`, not the corpus-wide one the parallel
 builder stores). A test speaker's mean is taken from that speaker's own speech (never its
 head motion), as the paper normalises every speaker by its own mean; synthetic test speech
 uses the voice statistics of the training part.
@@ -23,8 +23,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from hmjax.batching import Batch, Layout, bucket, pack
-from hmjax.emissions import featurize
+from hmjax.jdbn.batching import Batch, Layout, bucket, pack
+from hmjax.jdbn.emissions import featurize
 from hmjax.protocol.data import NEUTRAL, FeatureSet
 
 __all__ = [
@@ -173,7 +173,7 @@ class FoldData:
         lane_length: lane length of every packed part (one for all folds: fewer shapes
             to compile).
         mesh: the devices every packed part's lanes are sharded over
-            (:func:`hmjax.devices.lanes_mesh`; ``None``: one device), and so the ones its
+            (:func:`hmjax._util.devices.lanes_mesh`; ``None``: one device), and so the ones its
             training runs on.
     """
 
@@ -251,7 +251,7 @@ def prepare_fold(
     The parts must not share speakers unless ``shared_speakers`` (folds by take of a
     one-speaker corpus); a test speaker also in training keeps its training statistics.
     """
-    from hmjax.features import fit_speaker_normaliser, fit_synthetic_normaliser
+    from hmjax.data.features import fit_speaker_normaliser, fit_synthetic_normaliser
 
     train, test = list(train), list(test)
     trained = set(fs.speakers[i] for i in train)

@@ -36,7 +36,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from hmjax.files import atomic_file, atomic_path
+from hmjax._util.files import atomic_file, atomic_path
 
 __all__ = [
     "COLUMNS",

@@ -34,7 +34,7 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
-from hmjax.formats.names import safe_name
+from hmjax.data.formats.names import safe_name
 from hmjax.protocol import results as results_io
 from hmjax.protocol.config import (
     AdaptConfig,
@@ -234,7 +234,7 @@ class Job:
 
     def prepare(self, fs: FeatureSet, train, test):
         """:func:`prepare_fold` on all local devices, speakers shared only with folds by take."""
-        from hmjax.devices import lanes_mesh
+        from hmjax._util.devices import lanes_mesh
 
         shared = self.data.fold_rule == "take"
         return prepare_fold(fs, train, test, mesh=lanes_mesh(), shared_speakers=shared)
@@ -348,8 +348,8 @@ def check_data(job: Job, fs: FeatureSet, *, validation: bool, folds: bool) -> No
 
 def write_excluded(job: Job, fs: FeatureSet) -> Path:
     """``OUTPUT/excluded.csv``: every utterance or file left out while loading, and why."""
-    from hmjax.errors import reason_category
-    from hmjax.files import atomic_path
+    from hmjax._util.errors import reason_category
+    from hmjax._util.files import atomic_path
 
     frame = pd.DataFrame(fs.excluded, columns=["item", "reason"])
     frame.insert(1, "category", [reason_category(r) for r in frame.reason])
@@ -366,7 +366,7 @@ def ensure_demo_corpus(
 ) -> None:
     """Generate the SIMULATED demo corpus at ``root`` unless a complete one with the same
     settings is there (its manifest says so)."""
-    from hmjax.simulated import MANIFEST, generate_demo_corpus
+    from hmjax.data.simulated import MANIFEST, generate_demo_corpus
 
     manifest = root / MANIFEST
     if manifest.is_file():

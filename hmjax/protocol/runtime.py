@@ -26,7 +26,7 @@ def setup_jax(launcher: LauncherConfig) -> dict:
     Returns:
         What was set, for the log.
     """
-    from hmjax.features.workers import available_cores
+    from hmjax._util.workers import available_cores
 
     os.environ.setdefault("JAX_PLATFORMS", launcher.jax_platforms)
     done = {"jax_platforms": os.environ["JAX_PLATFORMS"]}
@@ -48,7 +48,7 @@ def setup_jax(launcher: LauncherConfig) -> dict:
         jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
         done["compilation_cache"] = str(path)
     if "cpu" in os.environ["JAX_PLATFORMS"] and count > 1:
-        from hmjax.devices import set_host_device_count
+        from hmjax._util.devices import set_host_device_count
 
         try:
             set_host_device_count(count)

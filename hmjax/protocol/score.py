@@ -26,14 +26,14 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from hmjax import baselines, metrics
-from hmjax.batching import unpack
-from hmjax.decode import prepare, smooth_batch
+from hmjax.eval import baselines, metrics
+from hmjax.jdbn.batching import unpack
+from hmjax.jdbn.decode import prepare, smooth_batch
+from hmjax.jdbn.synthesis import calibrate_gain, lowpass
+from hmjax.jdbn.synthesis import synthesize as synthesize_method
 from hmjax.protocol.config import Settings, SynthesisSpec, synthesis_label
 from hmjax.protocol.folds import FoldData, Part, pack_fold
 from hmjax.protocol.train import train_conditions
-from hmjax.synthesis import calibrate_gain, lowpass
-from hmjax.synthesis import synthesize as synthesize_method
 
 __all__ = [
     "Examples",
@@ -114,7 +114,7 @@ class Scorer:
 
     def histograms(self, synth) -> dict[str, np.ndarray]:
         """Normalised velocity and acceleration histograms of ``synth``
-        (:func:`hmjax.metrics.motion_histogram`)."""
+        (:func:`hmjax.eval.metrics.motion_histogram`)."""
         return {k: metrics.motion_histogram(synth, k) for k in HISTOGRAMS}
 
     def __call__(
@@ -174,7 +174,7 @@ class Scorer:
         return out
 
 
-#: The histograms of :func:`hmjax.metrics.motion_histogram` that are scored and stored.
+#: The histograms of :func:`hmjax.eval.metrics.motion_histogram` that are scored and stored.
 HISTOGRAMS = ("velocity", "acceleration")
 HISTOGRAM_BINS = {"velocity": metrics.VELOCITY_BINS, "acceleration": metrics.ACCELERATION_BINS}
 AXES = ("pitch", "yaw", "roll")
@@ -255,7 +255,8 @@ def scored_parts(
 
 def reference(fd: FoldData, rng, max_pairs: int = 2000) -> dict[str, float]:
     """CCA between original head and natural speech on the test part (the paper's 0.77),
-    with its mismatched-pairs level over every pairing (:func:`hmjax.metrics.mismatched_cca`)."""
+    with its mismatched-pairs level over every pairing
+    (:func:`hmjax.eval.metrics.mismatched_cca`)."""
     test = fd.natural.test
     mean, _ = metrics.turn_cca(test.head, test.speech)
     turn, _ = metrics.mismatched_cca(test.head, test.speech, rng, max_pairs=max_pairs)
@@ -315,7 +316,7 @@ def utterance_rows(condition, fold, num_states, iteration, per, part: Part, extr
 
 def histogram_rows(condition, fold, num_states, iteration, hists, extra=None):
     """Long-format rows of normalised motion histograms (``level="histogram"``; ``bin`` is
-    each bin's left edge, :data:`hmjax.metrics.VELOCITY_BINS` ...)."""
+    each bin's left edge, :data:`hmjax.eval.metrics.VELOCITY_BINS` ...)."""
     return [
         _row(
             condition,
@@ -341,7 +342,7 @@ def synthesize_spec(
     Returns ``draws`` independent draws for a random method (``sample``, ``mmse_residual``;
     one for a deterministic one). ``+scaled`` variants calibrate the per-axis gain on
     ``calibration`` (the model's training part, at most :data:`CALIBRATION_FRAMES` frames)
-    with :func:`hmjax.synthesis.calibrate_gain`.
+    with :func:`hmjax.jdbn.synthesis.calibrate_gain`.
     """
     options = dict(smooth_hz=spec.smooth_hz)
     if spec.scaled:
@@ -389,7 +390,7 @@ def baseline_motion(
     name: str, part: Part, neutral: np.ndarray, rng: np.random.Generator, settings: Settings
 ) -> list[np.ndarray]:
     """The motion of one baseline (:data:`hmjax.protocol.config.BASELINES`) for ``part``:
-    ``still`` (the training part's mean pose), ``wobbler`` (:func:`hmjax.baselines.wobbler`
+    ``still`` (the training part's mean pose), ``wobbler`` (:func:`hmjax.eval.baselines.wobbler`
     with ``settings.baselines``), ``shuffled`` (another test utterance's recorded motion) or
     ``original`` (the recorded motion)."""
     if name == "still":

@@ -8,7 +8,8 @@
 - :func:`train_conditions`: each requested condition's model with its K and iterations
   (:meth:`hmjax.protocol.config.ConditionsConfig.choices`).
 
-Per-iteration models come from one run (:func:`hmjax.fit_batch` / :func:`hmjax.adapt.adapt_batch`
+Per-iteration models come from one run (:func:`hmjax.fit_batch` /
+:func:`hmjax.jdbn.adapt.adapt_batch`
 with ``return_history=True``), so the grid needs one run per state count.
 """
 
@@ -20,7 +21,7 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from hmjax.params import JDBNParams
+from hmjax.jdbn.params import JDBNParams
 from hmjax.protocol.config import Settings
 from hmjax.protocol.folds import USES_NATURAL_MODEL, FoldData, Part, pack_fold
 
@@ -91,7 +92,7 @@ def adapt_jdbn(
     prior, speech, head, num_iters: int, update_covs: bool, settings: Settings, *, packed=None
 ) -> list[JDBNParams]:
     """MAP adaptation of ``prior`` with per-iteration snapshots (Sec. 4.3)."""
-    from hmjax.adapt import adapt, adapt_batch
+    from hmjax.jdbn.adapt import adapt, adapt_batch
 
     options = settings.map_options(update_covs)
     if packed is None:

@@ -11,7 +11,7 @@
                  labels=["C1", "C2", "C3-1"])                             # side by side
     render_clips("clips/", {"C1": a1, "C3-1": a3}, audio_path="take.wav")  # one file each
 
-The BVH names are those of :mod:`hmjax.formats.bvh`; the renderer's names are imported on
+The BVH names are those of :mod:`hmjax.data.formats.bvh`; the renderer's names are imported on
 first use (``import hmjax.render`` does not pay for Pillow and ffmpeg).
 """
 
@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import importlib
 
-from hmjax.formats.bvh import BVH_CHANNEL_ORDERS, read_bvh, write_bvh
+from hmjax.data.formats.bvh import BVH_CHANNEL_ORDERS, read_bvh, write_bvh
 
 _EXPORTS = {
     "HeadMesh": "hmjax.render.head",

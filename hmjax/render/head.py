@@ -1,6 +1,6 @@
 """The rendered head: a low-poly ellipsoid head with nose, eyes, brows, mouth and ears.
 
-Coordinates are the BVH/head-angle frame of :mod:`hmjax.formats.bvh`: x to the head's left,
+Coordinates are the BVH/head-angle frame of :mod:`hmjax.data.formats.bvh`: x to the head's left,
 y up, z forward (out of the face); one unit is the half-height of the skull. The cranium is
 the ellipsoid :data:`SKULL_RADII` around the origin; the head turns about :data:`PIVOT`
 (the top of the neck, below and behind the centre), as a head does on the neck. The

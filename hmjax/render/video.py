@@ -8,7 +8,7 @@
     render_clips("clips/", {"C1": c1, "C2": c2, "C3-1": c31}, audio_path="take.wav")
 
 Angles are degrees (pitch, yaw, roll) at ``fps`` (the model's 120), in the convention of
-:mod:`hmjax.formats.bvh`: the camera faces the head, so pitch > 0 moves the nose down,
+:mod:`hmjax.data.formats.bvh`: the camera faces the head, so pitch > 0 moves the nose down,
 yaw > 0 turns it to the viewer's right (the head's left) and roll > 0 tilts the top of the
 head to the viewer's left. Frame ``k`` of the video shows the pose at ``k / video_fps`` s,
 the mean pose over that frame's interval (a box filter of ``fps / video_fps`` samples, then
@@ -36,9 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hmjax.files import atomic_path
-from hmjax.formats.motion import check_angles, resample_angles
-from hmjax.formats.names import safe_name
+from hmjax._util.files import atomic_path
+from hmjax.data.formats.motion import check_angles, resample_angles
+from hmjax.data.formats.names import safe_name
 
 __all__ = ["RenderError", "ffmpeg_exe", "render_clips", "render_frames", "render_video"]
 

@@ -38,9 +38,9 @@ from starlette.routing import Mount, Route, WebSocketRoute
 from starlette.staticfiles import StaticFiles
 from starlette.websockets import WebSocket
 
-from hmjax.agent.options import FPS, MAX_EXPRESSIVENESS
-from hmjax.errors import BadInputError
-from hmjax.features.prosody import check_rate
+from hmjax._util.errors import BadInputError
+from hmjax.data.features.prosody import check_rate
+from hmjax.live.agent.options import FPS, MAX_EXPRESSIVENESS
 from hmjax.serve import protocol as p
 from hmjax.serve.client_json import loads, peer
 from hmjax.serve.config import ServeConfig
@@ -105,7 +105,7 @@ def _wav_base64(pcm: np.ndarray, rate: int) -> str:
 
 
 class RemoteStream:
-    """A :class:`~hmjax.stream.HeadMotionStream` living in a worker process: the calls and
+    """A :class:`~hmjax.live.stream.HeadMotionStream` living in a worker process: the calls and
     the counts the messages need."""
 
     def __init__(self, worker: Worker, sid: int, info: dict, sample_rate: int | None):

@@ -6,9 +6,9 @@ The close codes and when they are used are listed in :mod:`hmjax.serve.protocol`
 
 from __future__ import annotations
 
-from hmjax.agent.options import SpeakError
-from hmjax.errors import BadInputError
-from hmjax.stream import StreamError
+from hmjax._util.errors import BadInputError
+from hmjax.live.agent.options import SpeakError
+from hmjax.live.stream import StreamError
 
 __all__ = [
     "CLIENT_ERRORS",

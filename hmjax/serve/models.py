@@ -2,7 +2,7 @@
 
 :class:`ModelRegistry` resolves a request's voice to its model, speaks text offline
 (:func:`speak_arrays`: the TTS audio and the motion of ``hmjax speak``, in memory) and
-opens :class:`~hmjax.stream.HeadMotionStream` objects that share the model, its compiled
+opens :class:`~hmjax.live.stream.HeadMotionStream` objects that share the model, its compiled
 smoother and its calibration.
 """
 
@@ -13,15 +13,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hmjax.agent.api import _default_models
-from hmjax.agent.model import SpeakModel, load_speak_model
-from hmjax.agent.motion import expressive, head_motion, speech_features
-from hmjax.agent.options import SpeakError
+from hmjax.data.tts import TTSError
+from hmjax.data.tts.voices import ALIASES, Voice, resolve_voice
+from hmjax.live.agent.api import _default_models
+from hmjax.live.agent.model import SpeakModel, load_speak_model
+from hmjax.live.agent.motion import expressive, head_motion, speech_features
+from hmjax.live.agent.options import SpeakError
+from hmjax.live.stream import HeadMotionStream
+from hmjax.live.stream.speak import spoken_audio
 from hmjax.serve.config import ServeError
-from hmjax.stream import HeadMotionStream
-from hmjax.stream.speak import spoken_audio
-from hmjax.tts import TTSError
-from hmjax.tts.voices import ALIASES, Voice, resolve_voice
 
 __all__ = ["ModelRegistry", "Served", "speak_arrays"]
 
@@ -57,7 +57,7 @@ def speak_arrays(
     the motion of ``hmjax speak`` for exactly that 16-bit audio.
 
     Raises:
-        SpeakError: no words, a TTS failure. hmjax.errors.BadInputError: audio too short.
+        SpeakError: no words, a TTS failure. hmjax._util.errors.BadInputError: audio too short.
     """
     pcm, rate = spoken_audio(text, served.voice)
     speech = speech_features(pcm / 32768.0, rate, served.model)

@@ -6,7 +6,7 @@ to their protocol (:mod:`hmjax.serve.protocol`, and the README).
 
 from __future__ import annotations
 
-from hmjax.agent.options import FPS, MAX_EXPRESSIVENESS
+from hmjax.live.agent.options import FPS, MAX_EXPRESSIVENESS
 from hmjax.serve.config import Limits
 
 __all__ = ["openapi_spec"]

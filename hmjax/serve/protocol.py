@@ -52,7 +52,7 @@ import traceback
 import numpy as np
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
-from hmjax.agent.options import FPS
+from hmjax.live.agent.options import FPS
 from hmjax.serve.client_json import loads, peer
 from hmjax.serve.errors import (
     CLIENT_ERRORS,

@@ -31,10 +31,10 @@ import traceback
 
 import numpy as np
 
+from hmjax.live.stream.speak import spoken_audio
 from hmjax.serve.errors import CLIENT_ERRORS, INVALID
 from hmjax.serve.models import ModelRegistry, speak_arrays
 from hmjax.serve.wire import frame, read_frame
-from hmjax.stream.speak import spoken_audio
 
 
 class _Ops:

@@ -13,8 +13,8 @@ speech under the conditions of Table 1, on segments of two consecutive turns. He
    voice of the parallel corpus (the one of the speaker's gender when the ``speakers.csv``
    files say so).
 3. **Models**, trained as the protocol trains them
-   (:func:`hmjax.protocol.conditions.train_natural`,
-   :func:`~hmjax.protocol.conditions.adapt_history`): C1 the natural-speech jDBN; C2 a
+   (:func:`hmjax.protocol.train.train_jdbn`,
+   :func:`~hmjax.protocol.train.adapt_jdbn`): C1 the natural-speech jDBN; C2 a
    jDBN trained on the aligned synthetic speech; C3-1 / C3-2 the natural model
    MAP-adapted on it (means / means and covariances). ``original`` is the recorded head
    motion, a reference.
@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hmjax.errors import BadInputError
+from hmjax._util.errors import BadInputError
 from hmjax.study.layout import Study, StudyError, check_conditions, write_study
 
 __all__ = [
@@ -129,9 +129,9 @@ def select_segments(
 
 def train_models(fd, conditions: Sequence[str], settings, key) -> dict:
     """The jDBN of each synthesized condition, trained as for Table 1
-    (:func:`hmjax.protocol.conditions.train_conditions`: the paper's K and iterations
+    (:func:`hmjax.protocol.train.train_conditions`: the paper's K and iterations
     unless ``settings`` says otherwise)."""
-    from hmjax.protocol.conditions import train_conditions
+    from hmjax.protocol.train import train_conditions
 
     wanted = [c for c in conditions if c != "original"]
     return {c: m.params for c, m in train_conditions(fd, wanted, settings, key).items()}
@@ -140,7 +140,7 @@ def train_models(fd, conditions: Sequence[str], settings, key) -> dict:
 def segment_motion(fd, fs, plans: Sequence[SegmentPlan], models: dict, conditions, settings):
     """``{segment id: {condition: (T, 3) degrees}}``: each condition's model driven by the
     two turns' normalised synthetic speech as one sequence; ``original``: the recording."""
-    from hmjax.protocol.conditions import synthesize
+    from hmjax.protocol.score import synthesize
 
     test = fd.synthetic.test
     where = {(u, v): k for k, (u, v) in enumerate(zip(test.ids, test.voices, strict=True))}
@@ -191,7 +191,7 @@ def _parallel_root(root: Path, parallel_root: Path | None) -> Path:
 
 
 def _genders(root: Path, parallel_root: Path, voices) -> tuple[dict, dict]:
-    from hmjax.corpus.folder import read_speakers
+    from hmjax.data.corpus.folder import read_speakers
 
     def table(path):
         try:
@@ -233,7 +233,7 @@ def build_study(
             corpus in ``outputs/data/demo-corpus``, generated (``demo_minutes`` of audio,
             seed 0, as ``hmjax demo`` makes it) when it is not there.
         parallel_root: the parallel corpus (default ``ROOT/parallel`` or ``ROOT-parallel``).
-        settings: :class:`hmjax.protocol.conditions.Settings` (default: the paper's K and
+        settings: :class:`hmjax.protocol.config.Settings` (default: the paper's K and
             iterations).
         test_fraction: share of frames of the held-out speakers the segments come from.
         seed: seed of the split, the segment draw and the initialisation.
@@ -246,9 +246,9 @@ def build_study(
     """
     import jax
 
-    from hmjax.devices import lanes_mesh
+    from hmjax._util.devices import lanes_mesh
     from hmjax.protocol import load_feature_set, prepare_fold, validation_split
-    from hmjax.protocol.conditions import Settings
+    from hmjax.protocol.config import Settings
     from hmjax.protocol.runtime import code_version
     from hmjax.render import render_video
 

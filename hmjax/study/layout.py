@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
-from hmjax.files import atomic_file
+from hmjax._util.files import atomic_file
 
 __all__ = [
     "MANIFEST",

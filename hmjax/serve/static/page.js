@@ -2,7 +2,7 @@
 // Web Audio as it arrives, and turn a procedural three.js head with the streamed frames,
 // in step with the audio clock.
 //
-// Angles follow hmjax (hmjax/formats/bvh.py, hmjax/render/head.py): (pitch, yaw, roll)
+// Angles follow hmjax (hmjax/data/formats/bvh.py, hmjax/render/head.py): (pitch, yaw, roll)
 // degrees, R = Rz(roll) Ry(yaw) Rx(pitch) about the top of the neck, in a frame with y up,
 // z out of the face and x to the head's own left. three.js's frame is the same (y up, the
 // camera on +z looks at the face, so the head's left is the viewer's right) and its Euler

@@ -1,0 +1,2 @@
+"""Plumbing below every layer: errors, atomic files, devices, array types,
+worker processes."""

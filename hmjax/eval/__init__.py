@@ -1,0 +1,1 @@
+"""Evaluation in numpy: CCA, KLD, motion statistics, baselines."""
