@@ -23,14 +23,10 @@ demo: $(STAMP)
 serve: $(STAMP)
 	$(VENV)/bin/hmjax serve $(SERVE_ARGS)
 
-CORE_TESTS := tests/test_inference.py tests/test_em.py tests/test_vq.py tests/test_batching.py \
-	tests/test_synthesis.py tests/test_io.py tests/test_adapt.py tests/test_unconstrained.py
-
-# lint-imports: the layering contracts in pyproject.toml (imports point down the data flow).
-test: $(STAMP)
-	$(VENV)/bin/lint-imports
+# make lint first: the layer contracts in pyproject.toml (lint-imports) and ruff.
+test: lint
 	$(PY) -m pytest -n 2 $(PYTEST_ARGS)
-	JAX_ENABLE_X64=1 $(PY) -m pytest -n 2 -q $(CORE_TESTS)
+	JAX_ENABLE_X64=1 $(PY) -m pytest -n 2 -q -m core
 
 test-fast: $(STAMP)
 	$(PY) -m pytest -n 2 -m "not slow" $(PYTEST_ARGS)

@@ -7,11 +7,10 @@ starting JAX.
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
 from typing import TYPE_CHECKING
 
-__version__ = "0.1.0"
+from hmjax._util.lazy import lazy_exports
+from hmjax._util.version import __version__
 
 _EXPORTS = {
     "Batch": "hmjax.jdbn.batching",
@@ -34,8 +33,8 @@ _EXPORTS = {
     "JDBNParams": "hmjax.jdbn.params",
     "check_params": "hmjax.jdbn.params",
     "make_params": "hmjax.jdbn.params",
-    "speak": "hmjax.live.agent",
-    "HeadMotionStream": "hmjax.live.stream",
+    "speak": "hmjax.live.agent.api",
+    "HeadMotionStream": "hmjax.live.stream.api",
     "synthesize": "hmjax.jdbn.synthesis",
     "CovarianceFloor": "hmjax.jdbn.unconstrained",
     "GradientFitInfo": "hmjax.jdbn.unconstrained",
@@ -53,18 +52,7 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(_EXPORTS[name]), name)
-        globals()[name] = value
-        return value
-    if importlib.util.find_spec(f"hmjax.{name}") is not None:  # subpackages, e.g. hmjax.jdbn
-        return importlib.import_module(f"hmjax.{name}")
-    raise AttributeError(f"module 'hmjax' has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(list(globals()) + __all__)
+__getattr__, __dir__ = lazy_exports("hmjax", _EXPORTS, globals(), submodules=True)
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs
@@ -87,3 +75,5 @@ if TYPE_CHECKING:  # for type checkers and IDEs
         to_unconstrained,
     )
     from hmjax.jdbn.vq import init_lbg, lbg
+    from hmjax.live.agent.api import speak
+    from hmjax.live.stream.api import HeadMotionStream

@@ -61,23 +61,12 @@ def tiny_config():
     return make
 
 
-def _core_test_modules() -> frozenset[str]:
-    """Module names of the Makefile's ``CORE_TESTS`` (the ones ``make test`` reruns in float64)."""
-    makefile = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "Makefile")
-    with open(makefile, encoding="utf-8") as f:
-        lines = f.read().replace("\\\n", " ").splitlines()
-    line = next(line for line in lines if line.startswith("CORE_TESTS :="))
-    return frozenset(os.path.basename(p).removesuffix(".py") for p in line.split(":=")[1].split())
-
-
-CORE_TESTS = _core_test_modules()
-
-
 @pytest.fixture(autouse=True)
 def strict_promotion(request):
-    """The core tests run with strict dtype promotion and rank promotion that raises (as
-    equinox's tests do): an implicit cast or broadcast in the core fails the test."""
-    if request.module.__name__.rpartition(".")[2] not in CORE_TESTS:
+    """Tests marked ``core`` (the JAX core's) run with strict dtype promotion and rank
+    promotion that raises, as equinox's tests do: an implicit cast or broadcast in the core
+    fails the test. ``make test`` reruns them in float64 (``-m core``)."""
+    if request.node.get_closest_marker("core") is None:
         yield
         return
     with jax.numpy_dtype_promotion("strict"), jax.numpy_rank_promotion("raise"):

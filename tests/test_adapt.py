@@ -30,6 +30,8 @@ from hmjax.jdbn.em import (
 )
 from hmjax.jdbn.emissions import featurize
 
+pytestmark = pytest.mark.core  # strict dtype and rank promotion; rerun in float64
+
 # The E-step jitted (eager, it dispatches op by op and takes seconds).
 _e_step = jax.jit(e_step, static_argnames=("mesh", "head_in_posterior"))
 

@@ -6,6 +6,8 @@ import pytest
 import hmjax
 from hmjax.jdbn.batching import bucket, padding_fraction, plan_lanes
 
+pytestmark = pytest.mark.core  # strict dtype and rank promotion; rerun in float64
+
 
 def test_lognormal_length_mix_pads_less_than_ten_percent(rng):
     lengths = np.clip(rng.lognormal(np.log(420), 0.55, 4000), 120, 1800).astype(int)

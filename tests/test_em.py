@@ -11,6 +11,8 @@ import hmjax
 from hmjax.jdbn.em import MaximumLikelihood, StepInfo, step
 from hmjax.jdbn.emissions import emission_log_probs
 
+pytestmark = pytest.mark.core  # strict dtype and rank promotion; rerun in float64
+
 
 @pytest.fixture
 def data(rng):

@@ -7,7 +7,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -488,27 +487,30 @@ def test_a_rerun_skips_finished_parts_and_redoes_broken_ones(tiny_run, tmp_path)
 
 @pytest.mark.slow
 def test_an_interrupted_run_resumes_where_it_stopped(tiny_run, tmp_path):
+    """A real SIGINT right after the first part is written (the app runs with
+    ``write_part`` wrapped to send it), so the interrupt lands at the same point on any
+    machine, however fast."""
     out = tmp_path / "run"
     args = [TINY, "grid=true", f"paths.output_dir={out}", CACHE]
-    env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen(
-        [sys.executable, str(ROOT / "experiments" / "reproduce.py"), *args],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env=env,
-        cwd=ROOT,
+    code = (
+        "import os, signal, sys\n"
+        "from hmjax.protocol import results\n"
+        "write = results.write_part\n"
+        "def write_then_interrupt(*args, **kwargs):\n"
+        "    path = write(*args, **kwargs)\n"
+        "    os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C once the part is on disk\n"
+        "    return path\n"
+        "results.write_part = write_then_interrupt\n"
+        "from hmjax.protocol.apps import reproduce_main\n"
+        f"sys.argv = ['reproduce', *{args!r}]\n"
+        "reproduce_main()\n"
     )
-    try:
-        while proc.poll() is None and not list(out.glob("results/stage=*/part-*.parquet")):
-            time.sleep(0.05)
-        proc.send_signal(signal.SIGINT)  # Ctrl-C after the first part
-        proc.wait(timeout=300)
-    finally:
-        proc.kill()
-        proc.wait()
+    env = dict(os.environ, JAX_PLATFORMS="cpu", PYTHONUNBUFFERED="1")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                          cwd=ROOT, timeout=300)  # fmt: skip
+    assert proc.returncode != 0 and "KeyboardInterrupt" in proc.stderr, proc.stderr[-2000:]
     kept = _parts(out)
-    if proc.returncode == 0 or len(kept) == 4:
-        pytest.skip("the run finished before the interrupt")
+    assert len(kept) == 1, sorted(kept)
     assert not list(out.glob("results/**/.*.tmp"))  # no half-written part left visible
     text = _reproduce(out)
     for stage in ("grid", "cv"):
@@ -551,7 +553,7 @@ def test_submitit_local_sweep_writes_the_parts_of_the_basic_launcher(tmp_path):
 
 
 def test_scorer_equals_the_metric_functions(rng):
-    from hmjax.eval import metrics
+    from hmjax.eval import cca, kld
     from hmjax.protocol.config import Settings
     from hmjax.protocol.score import Scorer
 
@@ -565,11 +567,11 @@ def test_scorer_equals_the_metric_functions(rng):
         synth, np.random.default_rng(1)
     )
     for name, other in (("sh", speech), ("h", head)):
-        mean, each = metrics.turn_cca(synth, other)
+        mean, each = cca.turn_cca(synth, other)
         assert values[f"cca_{name}_turn"] == pytest.approx(mean, abs=1e-10)
         np.testing.assert_allclose(per[f"cca_{name}_turn"], each, atol=1e-10)
-        assert values[f"cca_{name}_global"] == pytest.approx(metrics.global_cca(synth, other))
+        assert values[f"cca_{name}_global"] == pytest.approx(cca.global_cca(synth, other))
         assert np.isfinite(values[f"cca_{name}_turn_mismatched"])
-    assert values["kld"] == pytest.approx(metrics.kld_gaussian(head, synth), rel=1e-9)
-    knn = metrics.kld_knn(head, synth, max_points=500, rng=np.random.default_rng(2))
+    assert values["kld"] == pytest.approx(kld.kld_gaussian(head, synth), rel=1e-9)
+    knn = kld.kld_knn(head, synth, max_points=500, rng=np.random.default_rng(2))
     assert values["kld_knn"] == pytest.approx(knn, abs=0.3)  # other subsamples, same estimate

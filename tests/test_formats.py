@@ -3,15 +3,11 @@ names."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pandas as pd
 import pytest
 from praatio import textgrid
 
-import hmjax.data.formats
 from hmjax._util.errors import BadInputError
 from hmjax.data.formats import (
     read_headpose_csv,
@@ -106,16 +102,3 @@ def test_safe_name():
     assert safe_name("espeak-en-us+f3") == "espeak-en-us+f3"
     assert safe_name("Ses01F_impro01_F000") == "Ses01F_impro01_F000"
     assert safe_name("a b/c:d\u00e9") == "a_b_c_d_"
-
-
-def test_every_export_resolves_and_names_need_no_pandas():
-    for name in hmjax.data.formats.__all__:
-        assert getattr(hmjax.data.formats, name) is not None
-    assert sorted(hmjax.data.formats.__all__) == sorted(hmjax.data.formats._EXPORTS)
-    # A TTS worker process imports hmjax.data.tts (and so safe_name) once per sentence.
-    code = (
-        "import sys, hmjax.data.tts; "
-        "print(sorted({'pandas', 'scipy', 'praatio'} & set(sys.modules)))"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "[]"

@@ -14,6 +14,8 @@ from hmjax.jdbn.inference import (
     hmm_smoother,
 )
 
+pytestmark = pytest.mark.core  # strict dtype and rank promotion; rerun in float64
+
 
 def tiny_hmm(rng, k=3, t=6):
     pi = rng.dirichlet(np.ones(k))

@@ -11,6 +11,8 @@ from reference import random_params
 
 import hmjax
 
+pytestmark = pytest.mark.core  # strict dtype and rank promotion; rerun in float64
+
 
 @pytest.fixture
 def params(rng):

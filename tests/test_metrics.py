@@ -5,16 +5,8 @@ import pytest
 from scipy import stats
 from sklearn.cross_decomposition import CCA
 
-from hmjax.eval.metrics import (
-    first_cca,
-    gaussian_kl,
-    global_cca,
-    kld_gaussian,
-    kld_knn,
-    mismatched_pairs,
-    ridge_cca,
-    turn_cca,
-)
+from hmjax.eval.cca import first_cca, global_cca, mismatched_pairs, ridge_cca, turn_cca
+from hmjax.eval.kld import gaussian_kl, kld_gaussian, kld_knn
 
 
 def _correlated(rng, n=400, dx=6, dy=3, strength=0.8):
@@ -118,7 +110,7 @@ def test_kld_gaussian_and_knn_agree_on_gaussian_data(rng):
 
 
 def test_segment_cca_matches_per_utterance_svd(rng):
-    from hmjax.eval.metrics import segment_cca
+    from hmjax.eval.cca import segment_cca
 
     xs, ys = [], []
     for n in (2, 3, 7, 50, 120):
@@ -148,7 +140,7 @@ def test_segment_cca_matches_per_utterance_svd(rng):
 
 
 def test_cca_against_a_reference_equals_the_list_metrics(rng):
-    from hmjax.eval.metrics import cca_against, pool, reference
+    from hmjax.eval.cca import cca_against, pool, reference
 
     xs, ys = [], []
     for n in (2, 9, 60, 140):

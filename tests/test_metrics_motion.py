@@ -7,23 +7,21 @@ import numpy as np
 import pytest
 from scipy import linalg
 
-from hmjax.eval.metrics import (
+from hmjax.eval.cca import cca_genea, first_cca, mismatched_cca
+from hmjax.eval.motion import (
     ACCELERATION_BINS,
     VELOCITY_BINS,
     amplitude_ratio,
     beat_consistency,
     beat_consistency_of,
-    cca_genea,
     diversity,
     fd_pose,
     fd_velocity,
-    first_cca,
     frechet_distance,
     hellinger,
     hellinger_acceleration,
     hellinger_velocity,
     mean_jerk,
-    mismatched_cca,
     motion_beats,
     motion_histogram,
     speech_onsets,

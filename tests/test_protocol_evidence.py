@@ -10,7 +10,7 @@ import pytest
 from corpus_fixtures import harmonic, head_curves, write_headpose_csv, write_wav
 from scipy import stats
 
-from hmjax.eval import metrics
+from hmjax.eval import cca, motion
 from hmjax.protocol import Job, make_folds, prepare_fold, run, simulate_feature_set
 from hmjax.protocol import config as pconfig
 from hmjax.protocol.report import compare, conclusions, conclusions_text, strength, table1
@@ -60,15 +60,15 @@ def test_original_is_the_ceiling_of_every_distance(scored):
         assert _value(rows, "original", metric) == pytest.approx(1.0, abs=1e-6), metric
     assert _value(rows, "original", "kld") == pytest.approx(0.0, abs=1e-9)
     # Beat consistency and jerk of the recorded motion are the data's own.
-    onsets = [metrics.speech_onsets(s) for s in test.speech]
-    beats = [metrics.motion_beats(h) for h in test.head]
+    onsets = [motion.speech_onsets(s) for s in test.speech]
+    beats = [motion.motion_beats(h) for h in test.head]
     assert _value(rows, "original", "beat_consistency") == pytest.approx(
-        metrics.beat_consistency(onsets, beats)
+        motion.beat_consistency(onsets, beats)
     )
-    assert _value(rows, "original", "jerk") == pytest.approx(metrics.mean_jerk(test.head))
+    assert _value(rows, "original", "jerk") == pytest.approx(motion.mean_jerk(test.head))
     # The reference CCA is the original head's coupling with the natural speech.
     assert _value(rows, "original", "cca_sh_turn") == pytest.approx(
-        metrics.turn_cca(test.head, test.speech)[0]
+        cca.turn_cca(test.head, test.speech)[0]
     )
 
 
@@ -89,7 +89,7 @@ def test_mismatched_levels_average_every_pairing(scored):
     fd, rows, _ = scored
     test = fd.natural.test
     assert len(test) * (len(test) - 1) <= 2000  # every pairing, no draw involved
-    expected = metrics.mismatched_cca(test.head, test.head, np.random.default_rng(99))[0]
+    expected = cca.mismatched_cca(test.head, test.head, np.random.default_rng(99))[0]
     assert _value(rows, "original", "cca_h_turn_mismatched") == pytest.approx(expected)
 
 

@@ -8,6 +8,8 @@ from reference import random_params, sample
 import hmjax
 from hmjax.jdbn.synthesis import lowpass
 
+pytestmark = pytest.mark.core  # strict dtype and rank promotion; rerun in float64
+
 
 @pytest.fixture
 def model(rng):

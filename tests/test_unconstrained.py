@@ -22,6 +22,8 @@ from hmjax.jdbn.unconstrained import (
     to_unconstrained,
 )
 
+pytestmark = pytest.mark.core  # strict dtype and rank promotion; rerun in float64
+
 OBJECTIVES = {"marginal": marginal_loglik, "conditional": conditional_loglik}
 
 

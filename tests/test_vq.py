@@ -9,6 +9,8 @@ from sklearn.cluster import KMeans
 import hmjax
 from hmjax.jdbn.vq import lbg
 
+pytestmark = pytest.mark.core  # strict dtype and rank promotion; rerun in float64
+
 
 @pytest.mark.parametrize("k", [16, 18, 5])
 def test_lbg_gives_k_distinct_nonempty_codewords(rng, k):

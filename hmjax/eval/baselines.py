@@ -157,7 +157,7 @@ def wobbler(
 def derangement(n: int, rng: np.random.Generator) -> np.ndarray:
     """A random permutation without fixed points: ``partner[i] != i`` for every ``i``.
 
-    A cyclic shift of a random order (as :func:`hmjax.eval.metrics.mismatched_pairs`); needs
+    A cyclic shift of a random order (as :func:`hmjax.eval.cca.mismatched_pairs`); needs
     ``n >= 2``.
     """
     if n < 2:

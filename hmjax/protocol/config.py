@@ -393,7 +393,7 @@ class EvalConfig:
         synthesis_conditions: the conditions whose synthesis variants are compared.
         mismatched_pairs: the mismatched-pairs baselines average over every ordered
             pairing of test utterances, or over this many random ones when there are more
-            (:func:`hmjax.eval.metrics.mismatched_cca`).
+            (:func:`hmjax.eval.cca.mismatched_cca`).
         diversity_draws: draws of a random synthesis per test part, for ``diversity``.
     """
 

@@ -7,6 +7,7 @@ import subprocess
 from functools import cache
 from pathlib import Path
 
+from hmjax._util.version import __version__
 from hmjax.protocol.config import LauncherConfig
 
 __all__ = ["code_version", "setup_jax"]
@@ -61,9 +62,7 @@ def setup_jax(launcher: LauncherConfig) -> dict:
 @cache
 def code_version() -> str:
     """``hmjax <version>+g<commit>[.dirty]`` (git when available, else the version)."""
-    import hmjax
-
-    version = f"hmjax {hmjax.__version__}"
+    version = f"hmjax {__version__}"
     root = Path(__file__).resolve().parents[2]
     try:
         sha = subprocess.run(

@@ -26,7 +26,7 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from hmjax.eval import baselines, metrics
+from hmjax.eval import baselines, cca, kld, motion
 from hmjax.jdbn.batching import unpack
 from hmjax.jdbn.decode import prepare, smooth_batch
 from hmjax.jdbn.synthesis import calibrate_gain, lowpass
@@ -74,9 +74,7 @@ def synthesize_many(models, speech, settings: Settings, *, packed=None) -> list[
 
 def synthesize(params, speech, settings: Settings):
     """:func:`hmjax.synthesize` with the settings' method, seed and smoothing."""
-    import hmjax
-
-    return hmjax.synthesize(
+    return synthesize_method(
         params,
         speech,
         settings.model.synthesis,
@@ -93,10 +91,10 @@ class Scorer:
 
     def __init__(self, speech, head, settings: Settings, rng: np.random.Generator):
         self.speech, self.head, self.settings = speech, head, settings
-        self.refs = {"sh": metrics.reference(speech), "h": metrics.reference(head)}
+        self.refs = {"sh": cca.reference(speech), "h": cca.reference(head)}
         h = self.refs["h"]
-        self.head_gaussian = metrics.ridged(h.mean, h.cov)
-        self.knn = metrics.knn_reference(
+        self.head_gaussian = kld.ridged(h.mean, h.cov)
+        self.knn = kld.knn_reference(
             head, k=settings.eval.knn_k, max_points=settings.eval.knn_max_points, rng=rng
         )
         self._extended = None
@@ -104,18 +102,18 @@ class Scorer:
     def _reference_stats(self):
         """The original side of the extended metrics (computed on first use)."""
         if self._extended is None:
-            windows = metrics.velocity_windows(self.head)
+            windows = motion.velocity_windows(self.head)
             self._extended = dict(
-                onsets=[metrics.speech_onsets(s) for s in self.speech],
+                onsets=[motion.speech_onsets(s) for s in self.speech],
                 windows=_gaussian(windows),
-                hist={k: metrics.motion_histogram(self.head, k) for k in HISTOGRAMS},
+                hist={k: motion.motion_histogram(self.head, k) for k in HISTOGRAMS},
             )
         return self._extended
 
     def histograms(self, synth) -> dict[str, np.ndarray]:
         """Normalised velocity and acceleration histograms of ``synth``
-        (:func:`hmjax.eval.metrics.motion_histogram`)."""
-        return {k: metrics.motion_histogram(synth, k) for k in HISTOGRAMS}
+        (:func:`hmjax.eval.motion.motion_histogram`)."""
+        return {k: motion.motion_histogram(synth, k) for k in HISTOGRAMS}
 
     def __call__(
         self,
@@ -129,24 +127,24 @@ class Scorer:
         """See :func:`evaluate`; ``histograms``: :meth:`histograms` of ``synth``, when the
         caller already has them."""
         out, per = {}, {}
-        pooled = metrics.pool(synth)
+        pooled = cca.pool(synth)
         max_pairs = self.settings.eval.mismatched_pairs
         for name, other in (("sh", self.speech), ("h", self.head)):
-            values, glob = metrics.cca_against(pooled, self.refs[name])
+            values, glob = cca.cca_against(pooled, self.refs[name])
             finite = values[np.isfinite(values)]
             out[f"cca_{name}_turn"] = float(finite.mean()) if finite.size else float("nan")
             per[f"cca_{name}_turn"] = values
             out[f"cca_{name}_global"] = glob
             if not with_baselines:
                 continue
-            turn, glob = metrics.mismatched_cca(synth, other, rng, max_pairs=max_pairs)
+            turn, glob = cca.mismatched_cca(synth, other, rng, max_pairs=max_pairs)
             out[f"cca_{name}_turn_mismatched"] = turn
             out[f"cca_{name}_global_mismatched"] = glob
-        q = metrics.ridged(pooled.mean, pooled.cov)
-        out["kld"] = metrics.gaussian_kl(*self.head_gaussian, *q)  # KL(p_orig || q_synth)
+        q = kld.ridged(pooled.mean, pooled.cov)
+        out["kld"] = kld.gaussian_kl(*self.head_gaussian, *q)  # KL(p_orig || q_synth)
         if with_knn:
             frames = [pooled.centred + pooled.mean]
-            out["kld_knn"] = metrics.kld_knn(self.head, frames, rng=rng, reference=self.knn)
+            out["kld_knn"] = kld.kld_knn(self.head, frames, rng=rng, reference=self.knn)
         if with_baselines:
             out.update(self._modern(synth, pooled, histograms or self.histograms(synth)))
         return out, per
@@ -154,29 +152,29 @@ class Scorer:
     def _modern(self, synth, pooled, histograms) -> dict[str, float]:
         """The metrics beyond the paper's (:data:`MODERN_METRICS`)."""
         ref = self._reference_stats()
-        beats = [metrics.motion_beats(h) for h in synth]
-        out = {"beat_consistency": metrics.beat_consistency(ref["onsets"], beats)}
+        beats = [motion.motion_beats(h) for h in synth]
+        out = {"beat_consistency": motion.beat_consistency(ref["onsets"], beats)}
         h = self.refs["h"]
-        out["fd_pose"] = metrics.frechet_distance(h.mean, h.cov, pooled.mean, pooled.cov)
-        windows = metrics.velocity_windows(synth)
+        out["fd_pose"] = motion.frechet_distance(h.mean, h.cov, pooled.mean, pooled.cov)
+        windows = motion.velocity_windows(synth)
         if ref["windows"] is None or len(windows) < 2:
             out["fd_velocity"] = float("nan")
         else:
-            out["fd_velocity"] = metrics.frechet_distance(*ref["windows"], *_gaussian(windows))
+            out["fd_velocity"] = motion.frechet_distance(*ref["windows"], *_gaussian(windows))
         for kind in HISTOGRAMS:
-            out[f"hellinger_{kind}"] = metrics.hellinger(ref["hist"][kind], histograms[kind])
-        out["jerk"] = metrics.mean_jerk(synth)
-        ratio = metrics.amplitude_ratio(self.head, synth)
+            out[f"hellinger_{kind}"] = motion.hellinger(ref["hist"][kind], histograms[kind])
+        out["jerk"] = motion.mean_jerk(synth)
+        ratio = motion.amplitude_ratio(self.head, synth)
         out["amplitude_ratio"] = float(np.mean(ratio))
         for axis, value in zip(AXES, ratio, strict=True):
             out[f"amplitude_ratio_{axis}"] = float(value)
-        out["cca_genea"] = metrics.cca_genea(synth, self.head)
+        out["cca_genea"] = cca.cca_genea(synth, self.head)
         return out
 
 
-#: The histograms of :func:`hmjax.eval.metrics.motion_histogram` that are scored and stored.
+#: The histograms of :func:`hmjax.eval.motion.motion_histogram` that are scored and stored.
 HISTOGRAMS = ("velocity", "acceleration")
-HISTOGRAM_BINS = {"velocity": metrics.VELOCITY_BINS, "acceleration": metrics.ACCELERATION_BINS}
+HISTOGRAM_BINS = {"velocity": motion.VELOCITY_BINS, "acceleration": motion.ACCELERATION_BINS}
 AXES = ("pitch", "yaw", "roll")
 #: The metrics beyond the paper's, in report order.
 MODERN_METRICS = (
@@ -256,14 +254,14 @@ def scored_parts(
 def reference(fd: FoldData, rng, max_pairs: int = 2000) -> dict[str, float]:
     """CCA between original head and natural speech on the test part (the paper's 0.77),
     with its mismatched-pairs level over every pairing
-    (:func:`hmjax.eval.metrics.mismatched_cca`)."""
+    (:func:`hmjax.eval.cca.mismatched_cca`)."""
     test = fd.natural.test
-    mean, _ = metrics.turn_cca(test.head, test.speech)
-    turn, _ = metrics.mismatched_cca(test.head, test.speech, rng, max_pairs=max_pairs)
+    mean, _ = cca.turn_cca(test.head, test.speech)
+    turn, _ = cca.mismatched_cca(test.head, test.speech, rng, max_pairs=max_pairs)
     return {
         "cca_ref_turn": mean,
         "cca_ref_turn_mismatched": turn,
-        "cca_ref_global": metrics.global_cca(test.head, test.speech),
+        "cca_ref_global": cca.global_cca(test.head, test.speech),
     }
 
 
@@ -316,7 +314,7 @@ def utterance_rows(condition, fold, num_states, iteration, per, part: Part, extr
 
 def histogram_rows(condition, fold, num_states, iteration, hists, extra=None):
     """Long-format rows of normalised motion histograms (``level="histogram"``; ``bin`` is
-    each bin's left edge, :data:`hmjax.eval.metrics.VELOCITY_BINS` ...)."""
+    each bin's left edge, :data:`hmjax.eval.motion.VELOCITY_BINS` ...)."""
     return [
         _row(
             condition,
@@ -451,7 +449,7 @@ def table1_rows(
         values, per = scorer(draws[0], rng, histograms=hists)
         if len(draws) > 1:  # draws[d][u]: utterance u of draw d
             samples = [np.stack(per_utt) for per_utt in zip(*draws, strict=True)]
-            values["diversity"] = metrics.diversity(samples)
+            values["diversity"] = motion.diversity(samples)
         else:
             values["diversity"] = float("nan") if label == "baseline" else 0.0
         values.update(ref)

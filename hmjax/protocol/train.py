@@ -21,7 +21,9 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
+from hmjax.jdbn.em import fit, fit_batch
 from hmjax.jdbn.params import JDBNParams
+from hmjax.jdbn.vq import init_lbg
 from hmjax.protocol.config import Settings
 from hmjax.protocol.folds import USES_NATURAL_MODEL, FoldData, Part, pack_fold
 
@@ -61,8 +63,6 @@ def train_jdbn(
     ``packed``: the same sequences already packed (:attr:`hmjax.protocol.folds.Part.packed`),
     reused.
     """
-    import hmjax
-
     key, key_subset = jax.random.split(key)
     limit = settings.train.init_max_frames
     fraction = settings.train.init_fraction
@@ -77,12 +77,12 @@ def train_jdbn(
             order = order[: int(np.searchsorted(cum, limit)) + 1]
         init_speech = [speech[i] for i in order]
         init_head = [head[i] for i in order]
-    params = hmjax.init_lbg(key, init_speech, init_head, num_states=num_states)
+    params = init_lbg(key, init_speech, init_head, num_states=num_states)
     options = dict(covariance_reg=settings.model.covariance_reg, return_history=True)
     if packed is None:
-        _, info = hmjax.fit(params, speech, head, num_iters, **options)
+        _, info = fit(params, speech, head, num_iters, **options)
     else:
-        _, info = hmjax.fit_batch(
+        _, info = fit_batch(
             params, packed.batch, num_iters, features=packed.features, mesh=packed.mesh, **options
         )
     return _history(info, num_iters)

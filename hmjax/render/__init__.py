@@ -17,8 +17,9 @@ first use (``import hmjax.render`` does not pay for Pillow and ffmpeg).
 
 from __future__ import annotations
 
-import importlib
+from typing import TYPE_CHECKING
 
+from hmjax._util.lazy import lazy_exports
 from hmjax.data.formats.bvh import BVH_CHANNEL_ORDERS, read_bvh, write_bvh
 
 _EXPORTS = {
@@ -31,16 +32,28 @@ _EXPORTS = {
     "render_video": "hmjax.render.video",
 }
 
-__all__ = ["BVH_CHANNEL_ORDERS", "read_bvh", "write_bvh"] + sorted(_EXPORTS)
+__all__ = [
+    "BVH_CHANNEL_ORDERS",
+    "HeadMesh",
+    "RenderError",
+    "ffmpeg_exe",
+    "head_mesh",
+    "read_bvh",
+    "render_clips",
+    "render_frames",
+    "render_video",
+    "write_bvh",
+]
 
 
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(_EXPORTS[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'hmjax.render' has no attribute {name!r}")
+__getattr__, __dir__ = lazy_exports("hmjax.render", _EXPORTS, globals())
 
-
-def __dir__():
-    return sorted(list(globals()) + __all__)
+if TYPE_CHECKING:  # for type checkers and IDEs
+    from hmjax.render.head import HeadMesh, head_mesh
+    from hmjax.render.video import (
+        RenderError,
+        ffmpeg_exe,
+        render_clips,
+        render_frames,
+        render_video,
+    )

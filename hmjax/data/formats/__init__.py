@@ -21,8 +21,9 @@ process) does not pay for pandas, SciPy and praatio.
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
+
+from hmjax._util.lazy import lazy_exports
 
 _EXPORTS = {
     "BVH_CHANNEL_ORDERS": "hmjax.data.formats.bvh",
@@ -81,16 +82,7 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(_EXPORTS[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'hmjax.data.formats' has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(list(globals()) + __all__)
+__getattr__, __dir__ = lazy_exports("hmjax.data.formats", _EXPORTS, globals())
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs

@@ -4,8 +4,8 @@ Short, smooth turns inflate CCA (few effective samples), so every number is repo
 the same statistic on mismatched pairs: the head motion of one utterance against the
 speech of another, both cropped to the shorter length.
 
-The statistic is :func:`hmjax.eval.metrics.ridge_cca`, a ridge-regularised CCA (a ridge of
-``ridge`` times each block's mean variance), not :func:`hmjax.eval.metrics.first_cca`: the demo
+The statistic is :func:`hmjax.eval.cca.ridge_cca`, a ridge-regularised CCA (a ridge of
+``ridge`` times each block's mean variance), not :func:`hmjax.eval.cca.first_cca`: the demo
 measures raw, unnormalised prosody, whose six columns differ in scale by up to three
 orders of magnitude, so the ridge matters (on the natural speech of a 1-minute corpus,
 turn-level 0.777 against 0.791 unregularised). The coupling numbers in the manifest and
@@ -19,7 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from hmjax.eval.metrics import ridge_cca
+from hmjax.eval.cca import ridge_cca
 
 __all__ = ["CouplingStats", "turn_coupling"]
 
