@@ -26,7 +26,7 @@ from hmjax.protocol import (
 )
 from hmjax.protocol import config as pconfig
 from hmjax.protocol.apps import CONFIG_DIR
-from hmjax.protocol.report import select_from_grid
+from hmjax.protocol.select import select_from_grid
 
 ROOT = Path(__file__).resolve().parents[1]
 GROUPS = {

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hmjax.protocol import results
+from hmjax.protocol import results, stats, tables
 
 nbformat = pytest.importorskip("nbformat")
 
@@ -93,13 +93,11 @@ def _result_set(root, rng):
     """A small result set as the apps write it (parts + merged file): two CV folds of the
     five conditions, fold and utterance rows, and a 2 x 2 validation grid whose best cell is
     K = 4 after 2 iterations for every family."""
-    from hmjax.protocol import report
-
-    metrics = [m for m, _ in report.COLUMNS] + ["cca_ref_turn", "cca_ref_turn_mismatched"]
-    metrics += [f"{m}_mismatched" for m, _ in report.COLUMNS if m.startswith("cca")]
+    metrics = [m for m, _ in tables.COLUMNS] + ["cca_ref_turn", "cca_ref_turn_mismatched"]
+    metrics += [f"{m}_mismatched" for m, _ in tables.COLUMNS if m.startswith("cca")]
     for fold in (0, 1):
         rows = []
-        for c in report.ORDER:
+        for c in stats.ORDER:
             base = dict(condition=c, fold=fold, num_states=4, iteration=2, corpus="simulated")
             rows += [dict(base, metric=m, value=rng.uniform(0.1, 0.9)) for m in metrics]
             for u in range(6):
@@ -130,18 +128,16 @@ def _result_set(root, rng):
 
 @pytest.mark.slow
 def test_explore_results_shows_the_tables_of_a_result_set(tmp_path, rng):
-    from hmjax.protocol import report
-
     rows = _result_set(tmp_path, rng)
     nb = _notebook("explore_results.ipynb")
     tools.execute(nb, timeout=300, env={"HMJAX_RESULTS": str(tmp_path), "JAX_PLATFORMS": "cpu"})
     cv = rows[rows.stage == "cv"]
     markdown = _outputs(nb, "text/markdown")
-    assert report.table1(cv, "simulated") in markdown  # Table 1 as the apps render it
-    assert report.utterance_table(cv) in markdown
+    assert tables.table1(cv, "simulated") in markdown  # Table 1 as the apps render it
+    assert tables.utterance_table(cv) in markdown
     text = "\n".join(_outputs(nb, "stream"))
     assert f"{len(rows)} rows from {tmp_path}; corpus: simulated (SIMULATED data)" in text
-    p = report.paired_tests(cv[cv.level == "fold"], "cca_h_turn")
+    p = stats.paired_tests(cv[cv.level == "fold"], "cca_h_turn")
     assert str({c: round(v, 4) for c, v in p.items()}) in text
     # The grid's selection (every family's best cell) and Figure 2 were drawn.
     plain = "\n".join(_outputs(nb, "text/plain"))

@@ -13,8 +13,9 @@ from scipy import stats
 from hmjax.eval import cca, motion
 from hmjax.protocol import Job, make_folds, prepare_fold, run, simulate_feature_set
 from hmjax.protocol import config as pconfig
-from hmjax.protocol.report import compare, conclusions, conclusions_text, strength, table1
 from hmjax.protocol.score import table1_rows
+from hmjax.protocol.stats import compare, conclusions, conclusions_text, strength
+from hmjax.protocol.tables import table1
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 VARIANTS = pconfig.SYNTHESIS_VARIANTS

@@ -4,9 +4,9 @@ utterances) against scipy.stats oracles, and where the marks land in the tables.
 import numpy as np
 import pandas as pd
 import pytest
-from scipy import stats
+from scipy import stats as scipy_stats
 
-from hmjax.protocol import report
+from hmjax.protocol import stats, tables
 
 FOLDS = 5
 # Differences from C1 per fold: p < 0.01, 0.01 <= p < 0.05, p >= 0.05, and none at all (the
@@ -58,23 +58,23 @@ def _fold_rows(rng):
 def test_paired_tests_are_scipy_paired_t_tests_across_folds(rng):
     rows, values = _fold_rows(rng)
     for metric in ("cca_sh_turn", "kld"):
-        got = report.paired_tests(rows, metric)
+        got = stats.paired_tests(rows, metric)
         assert set(got) == set(DIFFS)  # every condition but the baseline
         for c, p in got.items():
             a, b = values[(c, metric)], values[("C1", metric)]
             if np.ptp(a - b) == 0:
                 assert np.isnan(p), c  # no variance: no test
                 continue
-            assert p == pytest.approx(stats.ttest_rel(a, b).pvalue, rel=1e-12)
+            assert p == pytest.approx(scipy_stats.ttest_rel(a, b).pvalue, rel=1e-12)
             # The paired t-test is the one-sample t-test of the differences.
-            assert p == pytest.approx(stats.ttest_1samp(a - b, 0.0).pvalue, rel=1e-9)
-    marks = {c: _mark(p) for c, p in report.paired_tests(rows, "cca_sh_turn").items()}
+            assert p == pytest.approx(scipy_stats.ttest_1samp(a - b, 0.0).pvalue, rel=1e-9)
+    marks = {c: _mark(p) for c, p in stats.paired_tests(rows, "cca_sh_turn").items()}
     assert marks == {"M1": "†", "C2": "*", "C3-1": "", "C3-2": ""}  # the data cover each mark
     # Another baseline, and a missing one.
-    p = report.paired_tests(rows, "cca_sh_turn", baseline="M1")["C1"]
+    p = stats.paired_tests(rows, "cca_sh_turn", baseline="M1")["C1"]
     m1, c1 = values[("M1", "cca_sh_turn")], values[("C1", "cca_sh_turn")]
-    assert p == pytest.approx(stats.ttest_rel(c1, m1).pvalue, rel=1e-12)
-    assert report.paired_tests(rows[rows.condition != "C1"], "cca_sh_turn") == {}
+    assert p == pytest.approx(scipy_stats.ttest_rel(c1, m1).pvalue, rel=1e-12)
+    assert stats.paired_tests(rows[rows.condition != "C1"], "cca_sh_turn") == {}
 
 
 def _cells(table: str, condition: str) -> list[str]:
@@ -84,9 +84,9 @@ def _cells(table: str, condition: str) -> list[str]:
 
 def test_table1_puts_each_metrics_mark_after_its_mean_and_std(rng):
     rows, values = _fold_rows(rng)
-    table = report.table1(rows)
+    table = tables.table1(rows)
     header = _cells(table, "Condition")
-    for c in report.ORDER:
+    for c in stats.ORDER:
         cells = dict(zip(header, _cells(table, c), strict=True))
         assert (cells["K"], cells["iter"]) == ("4", "2")
         for metric, label in (("cca_sh_turn", "CCA_s&h turn"), ("kld", "KLD")):
@@ -95,14 +95,14 @@ def test_table1_puts_each_metrics_mark_after_its_mean_and_std(rng):
                 p = np.nan  # the baseline is not tested against itself
             else:
                 a, b = v, values[("C1", metric)]
-                p = stats.ttest_rel(a, b).pvalue if np.ptp(a - b) > 0 else np.nan
+                p = scipy_stats.ttest_rel(a, b).pvalue if np.ptp(a - b) > 0 else np.nan
             expected = f"{v.mean():.3f} ± {v.std(ddof=1):.3f}{_mark(p)}"
             if metric == "cca_sh_turn":  # the mismatched baseline follows the mark
                 expected += f" [{(v / 2).mean():.3f}]"
             assert cells[label] == expected, (c, metric)
         assert cells["CCA_h turn"] == "–"  # no rows: no number, no mark
     assert "* p < 0.05, † p < 0.01" in table
-    marked = [_cells(table, c)[3] for c in report.ORDER]
+    marked = [_cells(table, c)[3] for c in stats.ORDER]
     assert [("†" in x, "*" in x) for x in marked] == [
         (True, False),  # M1
         (False, False),  # C1
@@ -141,35 +141,35 @@ def test_utterance_tests_pair_sentences_for_m1_and_items_for_the_rest(rng):
     rows = _utterance_rows(rng)
     utt = rows[(rows.level == "utterance") & (rows.metric == "cca_h_turn")]
     c1 = utt[utt.condition == "C1"].set_index(["utterance", "voice"]).value
-    got = report.utterance_tests(rows, "cca_h_turn")
+    got = stats.utterance_tests(rows, "cca_h_turn")
     assert list(got) == ["M1", "C2", "C3-1", "C3-2"]  # Table 1's order
     # M1 (natural speech, no voice) against C1's mean over the voices of each sentence.
     m1 = utt[utt.condition == "M1"].set_index("utterance").value
     c1_sentence = c1.groupby(level="utterance").mean().loc[m1.index]
     n, diff, p = got["M1"]
     assert n == 12 and diff == pytest.approx((m1 - c1_sentence).mean(), rel=1e-12)
-    assert p == pytest.approx(stats.ttest_rel(m1, c1_sentence).pvalue, rel=1e-12)
+    assert p == pytest.approx(scipy_stats.ttest_rel(m1, c1_sentence).pvalue, rel=1e-12)
     # The synthetic conditions item by item; C2 lacks one item.
     for c, count in (("C2", 23), ("C3-1", 24)):
         x = utt[utt.condition == c].set_index(["utterance", "voice"]).value
         y = c1.loc[x.index]
         n, diff, p = got[c]
         assert n == count and diff == pytest.approx((x - y).mean(), rel=1e-12)
-        assert p == pytest.approx(stats.ttest_rel(x, y).pvalue, rel=1e-12)
+        assert p == pytest.approx(scipy_stats.ttest_rel(x, y).pvalue, rel=1e-12)
     n, diff, p = got["C3-2"]
     assert (n, diff, np.isnan(p)) == (24, 0.0, True)
     assert _mark(got["C2"][2]) == "†" and _mark(got["C3-1"][2]) == ""  # the data cover both
     # Fewer than two pairs: no test.
     few = rows[~((rows.condition == "C2") & ((rows.utterance != "u1") | (rows.voice != "voice-a")))]
-    assert "C2" in report.utterance_tests(rows, "cca_h_turn")
-    assert "C2" not in report.utterance_tests(few, "cca_h_turn")
+    assert "C2" in stats.utterance_tests(rows, "cca_h_turn")
+    assert "C2" not in stats.utterance_tests(few, "cca_h_turn")
 
 
 def test_utterance_table_marks_the_mean_difference(rng):
     rows = _utterance_rows(rng)
-    table = report.utterance_table(rows)
+    table = tables.utterance_table(rows)
     for metric in ("cca_sh_turn", "cca_h_turn"):
-        for c, (n, diff, p) in report.utterance_tests(rows, metric).items():
+        for c, (n, diff, p) in stats.utterance_tests(rows, metric).items():
             line = f"| {c} | {metric} | {n} | {diff:+.4f}{_mark(p)} | {p:.2g} |"
             assert line in table.splitlines()
     assert "| C2 | cca_h_turn | 23 | +0.1" in table and "† |" in table

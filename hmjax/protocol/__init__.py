@@ -15,7 +15,9 @@ Hydra groups instantiate; each condition's K and iterations), :mod:`~hmjax.proto
 :mod:`~hmjax.protocol.train` (which condition trains which jDBN),
 :mod:`~hmjax.protocol.score` (metrics, Table 1's rows of a fold),
 :mod:`~hmjax.protocol.grid` (Figure 2's grid), :mod:`~hmjax.protocol.results` (parquet
-parts), :mod:`~hmjax.protocol.report` (Table 1, t-tests, Figure 2, trajectories),
+parts), :mod:`~hmjax.protocol.tables` (Table 1), :mod:`~hmjax.protocol.stats` (t-tests,
+conclusions), :mod:`~hmjax.protocol.figures` (Figure 2, trajectories),
+:mod:`~hmjax.protocol.select` (K and iterations from the grid),
 :mod:`~hmjax.protocol.run` (jobs writing parquet parts), :mod:`~hmjax.protocol.apps`
 (the Hydra entry points). The five conditions are listed in
 :data:`hmjax.protocol.config.CONDITIONS`.
@@ -32,8 +34,9 @@ from hmjax.protocol.folds import (
     prepare_fold,
     validation_split,
 )
-from hmjax.protocol.report import select_from_grid, table1
 from hmjax.protocol.run import Job, load_data, render, reproduce, run_demo, sweep
+from hmjax.protocol.select import select_from_grid
+from hmjax.protocol.tables import table1
 from hmjax.protocol.train import train_conditions
 
 __all__ = [

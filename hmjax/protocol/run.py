@@ -54,22 +54,14 @@ from hmjax.protocol.data import (
     merge_feature_sets,
     simulate_feature_set,
 )
+from hmjax.protocol.figures import figure2, histogram_figure, metric_figure, trajectory_figure
 from hmjax.protocol.folds import make_folds, pack_fold, prepare_fold, validation_split
 from hmjax.protocol.grid import grid_rows
-from hmjax.protocol.report import (
-    conclusions_text,
-    figure2,
-    histogram_figure,
-    metric_figure,
-    select_from_grid,
-    synthesis_table,
-    table1,
-    trajectory_figure,
-    utterance_table,
-    variants_table,
-)
 from hmjax.protocol.runtime import code_version, setup_jax
 from hmjax.protocol.score import scored_parts, table1_rows
+from hmjax.protocol.select import select_from_grid
+from hmjax.protocol.stats import conclusions_text
+from hmjax.protocol.tables import synthesis_table, table1, utterance_table, variants_table
 
 __all__ = [
     "Failure",
@@ -642,7 +634,7 @@ def report(output_dir: str | Path, config_hash: str | None = None, *, variants=F
     the parts in ``OUT/results`` (of ``config_hash``; default the configuration with the
     most CV rows). Example trajectories need the run itself, so they are kept as they are.
     With ``variants``, write ``OUT/variants.md`` instead: the paper's orderings under every
-    configuration found (:func:`hmjax.protocol.report.variants_table`).
+    configuration found (:func:`hmjax.protocol.tables.variants_table`).
 
     Raises:
         InputError: no CV rows (of that configuration) under ``OUT/results``.

@@ -519,7 +519,7 @@ def table1_rows(
         neutral = np.concatenate(fd.natural.train.head).mean(axis=0)
         brng = np.random.default_rng([cfg.eval.seed, fold, seed, 1])
         for name in cfg.eval.baselines:
-            motion = baseline_motion(name, part, neutral, brng, cfg)
-            rows += score(name, 0, 0, "baseline", part, scorer, [motion])
-            examples.conditions[name] = _trajectories(part, motion, n_examples)
+            moved = baseline_motion(name, part, neutral, brng, cfg)
+            rows += score(name, 0, 0, "baseline", part, scorer, [moved])
+            examples.conditions[name] = _trajectories(part, moved, n_examples)
     return rows, examples
