@@ -13,7 +13,8 @@ from reference import elementary_rotation, pitch_yaw_roll
 from scipy.spatial.transform import Rotation
 
 from hmjax.data.features import BadInputError
-from hmjax.data.formats.bvh import BVH_CHANNEL_ORDERS, read_bvh, write_bvh
+from hmjax.data.formats.bvh import read_bvh
+from hmjax.data.formats.bvh_file import BVH_CHANNEL_ORDERS, write_bvh
 
 
 def _head_angles(n: int, seed: int = 0) -> np.ndarray:

@@ -17,14 +17,8 @@ from reference import pitch_yaw_roll
 from scipy.spatial.transform import Rotation
 
 from hmjax._util.errors import BadInputError
-from hmjax.data.formats.bvh import (
-    BVH_CHANNEL_ORDERS,
-    angles_to_rotation,
-    bvh_skeleton,
-    check_read_options,
-    find_head_joint,
-    read_bvh,
-)
+from hmjax.data.formats.bvh import check_read_options, find_head_joint, read_bvh
+from hmjax.data.formats.bvh_file import BVH_CHANNEL_ORDERS, angles_to_rotation, bvh_skeleton
 
 
 class Joint(NamedTuple):
@@ -343,7 +337,7 @@ def test_resampling_30_to_120_keeps_smooth_curves(tmp_path):
     fine = 4 * n
     neck_fine = _smooth_rotations(fine, 120.0, seed=6, amplitude=(5.0, 8.0, 3.0))
     expected = neck_fine * _smooth_rotations(fine, 120.0, seed=7)
-    from hmjax.data.formats.bvh import rotation_to_angles
+    from hmjax.data.formats.bvh_file import rotation_to_angles
 
     truth = rotation_to_angles(expected)
     usable = slice(0, fine - 4)  # after the last 30 fps sample the reader holds the value

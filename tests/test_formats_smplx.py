@@ -15,7 +15,7 @@ from reference import pitch_yaw_roll
 from scipy.spatial.transform import Rotation
 
 from hmjax._util.errors import BadInputError
-from hmjax.data.formats.bvh import angles_to_rotation, rotation_to_angles
+from hmjax.data.formats.bvh_file import angles_to_rotation, rotation_to_angles
 from hmjax.data.formats.smplx import SMPLX_JOINT_NAMES, read_smplx_head, write_smplx_npz
 
 PELVIS, SPINE1, SPINE2, SPINE3, NECK, HEAD = 0, 3, 6, 9, 12, 15

@@ -20,7 +20,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from hmjax._util.lazy import lazy_exports
-from hmjax.data.formats.bvh import BVH_CHANNEL_ORDERS, read_bvh, write_bvh
+from hmjax.data.formats.bvh import read_bvh
+from hmjax.data.formats.bvh_file import BVH_CHANNEL_ORDERS, write_bvh
 
 _EXPORTS = {
     "HeadMesh": "hmjax.render.head",

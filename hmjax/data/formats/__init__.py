@@ -26,13 +26,13 @@ from typing import TYPE_CHECKING
 from hmjax._util.lazy import lazy_exports
 
 _EXPORTS = {
-    "BVH_CHANNEL_ORDERS": "hmjax.data.formats.bvh",
-    "angles_to_euler": "hmjax.data.formats.bvh",
-    "euler_to_angles": "hmjax.data.formats.bvh",
-    "bvh_skeleton": "hmjax.data.formats.bvh",
+    "BVH_CHANNEL_ORDERS": "hmjax.data.formats.bvh_file",
+    "angles_to_euler": "hmjax.data.formats.bvh_file",
+    "euler_to_angles": "hmjax.data.formats.bvh_file",
+    "bvh_skeleton": "hmjax.data.formats.bvh_file",
     "find_head_joint": "hmjax.data.formats.bvh",
     "read_bvh": "hmjax.data.formats.bvh",
-    "write_bvh": "hmjax.data.formats.bvh",
+    "write_bvh": "hmjax.data.formats.bvh_file",
     "HEADPOSE_COLUMNS": "hmjax.data.formats.headpose_csv",
     "read_headpose_csv": "hmjax.data.formats.headpose_csv",
     "write_headpose_csv": "hmjax.data.formats.headpose_csv",
@@ -86,13 +86,12 @@ __getattr__, __dir__ = lazy_exports("hmjax.data.formats", _EXPORTS, globals())
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs
-    from hmjax.data.formats.bvh import (
+    from hmjax.data.formats.bvh import find_head_joint, read_bvh
+    from hmjax.data.formats.bvh_file import (
         BVH_CHANNEL_ORDERS,
         angles_to_euler,
         bvh_skeleton,
         euler_to_angles,
-        find_head_joint,
-        read_bvh,
         write_bvh,
     )
     from hmjax.data.formats.headpose_csv import (
