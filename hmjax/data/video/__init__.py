@@ -6,15 +6,9 @@ the words (:mod:`hmjax.data.video.transcribe`), cuts utterances at pauses and wr
 :func:`hmjax.data.corpus.load_folder` reads (:mod:`hmjax.data.video.build`).
 """
 
-from hmjax.data.video.build import (
-    VIDEO_SUFFIXES,
-    FileReport,
-    UtteranceRecord,
-    VideoCorpusReport,
-    build_corpus,
-    find_videos,
-)
+from hmjax.data.video.build import VIDEO_SUFFIXES, build_corpus, find_videos
 from hmjax.data.video.quality import QualityLimits, Stretch, TrackQuality, assess_track
+from hmjax.data.video.records import FileReport, UtteranceRecord, VideoCorpusReport
 from hmjax.data.video.smooth import lowpass_angles
 
 __all__ = [

@@ -28,15 +28,11 @@ utterance of the folder). Load the corpus with the same ``max_gap_s``.
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
-import os
 import time
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
-from typing import Any, NamedTuple
 
 import numpy as np
 import soundfile as sf
@@ -49,140 +45,41 @@ from hmjax.data.corpus.records import Word
 from hmjax.data.corpus.takes import SplitRule, split_take
 from hmjax.data.features.prosody import prosody
 from hmjax.data.formats.headpose_csv import read_headpose_csv, write_headpose_csv
-from hmjax.data.formats.speakers_csv import read_speakers, write_speakers
 from hmjax.data.formats.textgrid import write_word_tier
 from hmjax.data.video.quality import QualityLimits, Stretch, assess_track
+from hmjax.data.video.records import (
+    REPORT,
+    TRACKS,
+    FileReport,
+    UtteranceRecord,
+    VideoCorpusReport,
+    _Job,
+    _Options,
+)
 from hmjax.data.video.smooth import lowpass_angles
+from hmjax.data.video.state import (
+    _complete,
+    _input_key,
+    _options_dict,
+    _read_state,
+    _remove_outputs,
+    _report_from_state,
+    _write_speakers_and_report,
+    _write_state,
+)
 from hmjax.data.video.transcribe import TimedWord, find_transcript, transcribe
 
-__all__ = [
-    "VIDEO_SUFFIXES",
-    "FileReport",
-    "UtteranceRecord",
-    "VideoCorpusReport",
-    "build_corpus",
-    "find_videos",
-]
+__all__ = ["VIDEO_SUFFIXES", "build_corpus", "find_videos"]
 
-#: Video files taken from an input folder.
+
 VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".webm", ".avi")
+
+
 SAMPLE_RATE = 16000
-TRACKS = "video-tracks"
-REPORT = "video_report.json"
+
+
 #: A video whose audio has fewer voiced (pitched) frames than this holds no speech.
 MIN_VOICED_FRACTION = 0.05
-_VERSION = 1  # bump when the outputs of a video change for the same inputs and options
-_UTTERANCE_SUFFIXES = (".wav", ".headpose.csv", ".TextGrid", ".txt")
-
-
-@dataclass(frozen=True)
-class UtteranceRecord:
-    """One utterance written: where it is in its video and how it was transcribed."""
-
-    name: str
-    video: str
-    start_s: float
-    end_s: float
-    transcript_source: str  # "file" or "asr"
-    asr_confidence: float | None  # mean posterior of its words (ASR only)
-    face_fraction: float  # of its frames
-    num_words: int
-    transcript: str
-
-
-@dataclass(frozen=True)
-class FileReport:
-    """What one input video gave.
-
-    Attributes:
-        video: the input path.
-        stem: its name stem (utterance names start with it).
-        status: ``"built"``, ``"unchanged"`` (skipped: outputs complete, inputs and options
-            the same) or ``"failed"`` (nothing usable; ``reason`` says why).
-        reason: the one-line reason when nothing was kept.
-        utterances: the utterances written.
-        problems: report lines (quality control, transcript, segments left out).
-        duration_s, face_fraction: of the video.
-        transcript: the transcript file used, or ``"asr"``.
-        seconds: processing time of this run (0 when unchanged).
-    """
-
-    video: str
-    stem: str
-    status: str
-    reason: str | None = None
-    utterances: tuple[UtteranceRecord, ...] = ()
-    problems: tuple[str, ...] = ()
-    duration_s: float = 0.0
-    face_fraction: float = 0.0
-    transcript: str | None = None
-    seconds: float = 0.0
-    speaker: str = ""
-
-    def line(self) -> str:
-        """One report line: kept utterances, or why none."""
-        if self.utterances:
-            kept = sum(u.end_s - u.start_s for u in self.utterances)
-            text = (
-                f"{self.stem}: {len(self.utterances)} utterance(s), {kept:.1f} of "
-                f"{self.duration_s:.1f} s kept"
-            )
-            if self.status == "unchanged":
-                text += " (unchanged, skipped)"
-            if self.problems:
-                text += f"; {len(self.problems)} problem(s): " + "; ".join(self.problems)
-            return text
-        suffix = " (unchanged, skipped)" if self.status == "unchanged" else ""
-        return (
-            f"{self.stem}: no utterance{suffix}: {self.reason or 'nothing usable'} [{self.video}]"
-        )
-
-
-@dataclass(frozen=True)
-class VideoCorpusReport:
-    """The result of :func:`build_corpus`: one :class:`FileReport` per input video."""
-
-    out_dir: Path
-    files: tuple[FileReport, ...]
-    report_path: Path
-    options: dict[str, Any] = field(default_factory=dict)
-
-    @property
-    def utterances(self) -> tuple[UtteranceRecord, ...]:
-        return tuple(u for f in self.files for u in f.utterances)
-
-    def summary(self) -> str:
-        """Report lines: a header, then one line per file."""
-        built = sum(f.status == "built" for f in self.files)
-        same = sum(f.status == "unchanged" for f in self.files)
-        seconds = sum(u.end_s - u.start_s for u in self.utterances)
-        head = (
-            f"{self.out_dir}: {len(self.utterances)} utterance(s), {seconds:.1f} s, from "
-            f"{len(self.files)} video(s): {built} built, {same} unchanged (skipped), "
-            f"{len(self.files) - built - same} without utterances"
-        )
-        if self.files and same == len(self.files):
-            head += "; nothing to do (use --force to rebuild)"
-        return "\n".join([head] + ["  " + f.line() for f in self.files])
-
-
-class _Options(NamedTuple):
-    speaker: str | None
-    segment: str
-    min_s: float
-    max_s: float
-    smooth_hz: float | None
-    limits: QualityLimits
-
-
-class _Job(NamedTuple):
-    video: str
-    stem: str
-    out_dir: str
-    transcript: str | None
-    options: _Options
-    force: bool
-    progress: bool
 
 
 def find_videos(inputs: Iterable[str | Path]) -> list[Path]:
@@ -321,10 +218,6 @@ def build_corpus(
     files = tuple(reports[i] for i in range(len(jobs)))
     _write_speakers_and_report(out, options)
     return VideoCorpusReport(out, files, out / REPORT, _options_dict(options))
-
-
-# ---------------------------------------------------------------------------------------
-# One video (runs in a worker process).
 
 
 def _unchanged(job: _Job) -> FileReport | None:
@@ -577,92 +470,3 @@ def _write_utterance(
         num_words=len(words),
         transcript=transcript,
     )
-
-
-# ---------------------------------------------------------------------------------------
-# Resumability and the folder-wide files.
-
-
-def _options_dict(options: _Options) -> dict[str, Any]:
-    d = options._asdict()
-    d["limits"] = options.limits._asdict()
-    return d
-
-
-def _stat(path: str | None) -> list[Any] | None:
-    if path is None:
-        return None
-    st = os.stat(path)
-    return [str(Path(path).resolve()), st.st_size, st.st_mtime_ns]
-
-
-def _input_key(job: _Job) -> str:
-    try:
-        stats = [_stat(job.video), _stat(job.transcript)]
-    except OSError:
-        stats = [job.video, job.transcript, time.time()]  # unreadable: never matches
-    blob = json.dumps([_VERSION, stats, _options_dict(job.options)], sort_keys=True)
-    return hashlib.sha256(blob.encode()).hexdigest()
-
-
-def _read_state(path: Path) -> dict[str, Any] | None:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-
-
-def _write_state(path: Path, key: str, report: FileReport) -> None:
-    with atomic_file(path, "w") as f:
-        json.dump({"key": key, "report": asdict(report)}, f, indent=1)
-
-
-def _complete(out: Path, state: dict[str, Any]) -> bool:
-    names = [u["name"] for u in state.get("report", {}).get("utterances", [])]
-    return all((out / f"{n}{s}").is_file() for n in names for s in _UTTERANCE_SUFFIXES)
-
-
-def _remove_outputs(out: Path, state: dict[str, Any]) -> None:
-    for u in state.get("report", {}).get("utterances", []):
-        for suffix in _UTTERANCE_SUFFIXES:
-            (out / f"{u['name']}{suffix}").unlink(missing_ok=True)
-
-
-def _report_from_state(state: dict[str, Any], status: str) -> FileReport:
-    r = dict(state["report"])
-    r["utterances"] = tuple(UtteranceRecord(**u) for u in r.get("utterances", []))
-    r["problems"] = tuple(r.get("problems", []))
-    r["status"] = status
-    r["seconds"] = 0.0
-    return FileReport(**r)
-
-
-def _write_speakers_and_report(out: Path, options: _Options) -> None:
-    """``speakers.csv`` and ``video_report.json`` of every video built into ``out``."""
-    files = []
-    for path in sorted((out / TRACKS).glob("*.state.json")):
-        state = _read_state(path)
-        if state is not None and _complete(out, state):
-            files.append(_report_from_state(state, state["report"]["status"]))
-    rows = []
-    ours = {u.name for f in files for u in f.utterances}
-    if (out / "speakers.csv").is_file():  # keep rows of utterances not made from video
-        try:
-            for name, row in read_speakers(out / "speakers.csv").items():
-                if name not in ours and (out / f"{name}.wav").is_file():
-                    rows.append({"name": name, **row})
-        except BadInputError:
-            pass
-    for f in files:
-        # Session: the source video, so folds never split one video's utterances.
-        for u in f.utterances:
-            rows.append({"name": u.name, "speaker": f.speaker or f.stem, "session": f.stem})
-    if rows or (out / "speakers.csv").exists():
-        write_speakers(out / "speakers.csv", rows)
-    report = {
-        "options": _options_dict(options),
-        "files": [{**asdict(f), "utterances": [u.name for u in f.utterances]} for f in files],
-        "utterances": [asdict(u) for f in files for u in f.utterances],
-    }
-    with atomic_file(out / REPORT, "w") as f:
-        json.dump(report, f, indent=1)
