@@ -30,7 +30,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from hmjax.protocol.config import DataConfig, EvalConfig, LauncherConfig, ModelConfig
-    from hmjax.protocol.run import Job, reproduce
+    from hmjax.protocol.jobs import Job
+    from hmjax.protocol.run import reproduce
 
     if not args.warm:
         shutil.rmtree(args.cache, ignore_errors=True)

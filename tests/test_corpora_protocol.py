@@ -20,7 +20,7 @@ from corpus_fixtures import write_iemocap_sessions
 from optional_tools import require_tts_wheels
 
 from hmjax.data.features import fit_speaker_normaliser
-from hmjax.protocol import Job, make_folds, prepare_fold, run, simulate_feature_set
+from hmjax.protocol import Job, jobs, loading, make_folds, prepare_fold, simulate_feature_set
 from hmjax.protocol import config as pconfig
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -117,13 +117,13 @@ def test_iemocap_sessions_and_max_utterances_for_quick_runs(iemocap, tmp_path):
         launcher=pconfig.LauncherConfig(progress=False),
         output_dir=str(tmp_path),
     )
-    fs = run.load_data(job)
+    fs = loading.load_data(job)
     assert fs.corpus == "iemocap" and len(fs) == 10
     assert sorted(set(fs.sessions)) == ["Session1", "Session2"]
     speakers = ("Ses01F", "Ses01M", "Ses02F", "Ses02M")
     assert [fs.speakers.count(s) for s in speakers] == [3, 3, 2, 2]  # dealt in turn
     assert job.num_folds(fs) == 2 and [len(f) for f in job.folds(fs)] == [6, 4]
-    run.write_excluded(job, fs)
+    loading.write_excluded(job, fs)
     excluded = pd.read_csv(tmp_path / "excluded.csv")
     capped = excluded[excluded.reason.str.contains("data.max_utterances=10")]
     assert len(capped) == 24 - 10  # 12 utterances of the wearers per session
@@ -133,8 +133,8 @@ def test_iemocap_sessions_and_max_utterances_for_quick_runs(iemocap, tmp_path):
 def test_iemocap_without_its_parallel_corpus_names_the_command(tmp_path):
     root = write_iemocap_sessions(tmp_path / "IEMOCAP", per_speaker=1, sessions=1)
     job = Job(data=pconfig.DataConfig(source="iemocap", root=str(root), sessions=(1,)))
-    with pytest.raises(run.InputError, match=f"hmjax corpus parallel {root} --sessions 1"):
-        run.load_data(job)
+    with pytest.raises(jobs.InputError, match=f"hmjax corpus parallel {root} --sessions 1"):
+        loading.load_data(job)
 
 
 #: data= group, corpus label, fold rule and Table 1 title of each full-body layout.
@@ -177,10 +177,10 @@ def test_a_listed_session_without_usable_utterances_is_an_input_error():
     two = fs.subset([i for i, s in enumerate(fs.sessions) if s in ("Session1", "Session2")])
     data = pconfig.DataConfig(source="iemocap", root="/r", sessions=(1, 2, 6))
     message = r"data.sessions=\[1, 2, 6\]: only \['Session1', 'Session2'\] have usable"
-    with pytest.raises(run.InputError, match=message):
-        run.check_data(Job(data=data), two, validation=False, folds=True)
+    with pytest.raises(jobs.InputError, match=message):
+        loading.check_data(Job(data=data), two, validation=False, folds=True)
     data = pconfig.DataConfig(source="iemocap", root="/r", sessions=(1, 2))
-    run.check_data(Job(data=data), two, validation=False, folds=True)
+    loading.check_data(Job(data=data), two, validation=False, folds=True)
     job = Job(data=data, eval=pconfig.EvalConfig(fold=3))
-    with pytest.raises(run.InputError, match="eval.fold=3: the corpus has 2 folds"):
-        run.check_data(job, two, validation=False, folds=True)
+    with pytest.raises(jobs.InputError, match="eval.fold=3: the corpus has 2 folds"):
+        loading.check_data(job, two, validation=False, folds=True)

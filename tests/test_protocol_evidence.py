@@ -11,7 +11,16 @@ from corpus_fixtures import harmonic, head_curves, write_headpose_csv, write_wav
 from scipy import stats
 
 from hmjax.eval import cca, motion
-from hmjax.protocol import Job, make_folds, prepare_fold, run, simulate_feature_set
+from hmjax.protocol import (
+    Job,
+    jobs,
+    loading,
+    make_folds,
+    prepare_fold,
+    reports,
+    run,
+    simulate_feature_set,
+)
 from hmjax.protocol import config as pconfig
 from hmjax.protocol.score import table1_rows
 from hmjax.protocol.stats import compare, conclusions, conclusions_text, strength
@@ -242,7 +251,7 @@ def test_seeds_are_units_of_their_own_and_a_rerun_adds_only_new_seeds(tmp_path, 
     assert "resume: 2 of 3 cv unit(s) already written" in capsys.readouterr().out
     # hmjax report rewrites the page from the parts alone.
     (tmp_path / "out" / "report.md").unlink()
-    page = run.report(tmp_path / "out").read_text()
+    page = reports.report(tmp_path / "out").read_text()
     assert "3 seed(s) x 1" in page and "## Conclusions (computed)" in page
     for name in ("metrics.png", "histograms.png"):
         assert (tmp_path / "out" / "figures" / name).stat().st_size > 20_000
@@ -271,13 +280,13 @@ def test_a_corpus_without_parallel_corpus_runs_m1_and_the_baselines(tmp_path):
         data_dir=str(tmp_path / "data"),
         eval=pconfig.EvalConfig(conditions=("M1",)),
     )
-    fs = run.load_data(job)
+    fs = loading.load_data(job)
     assert len(fs) == 6 and fs.synthetic == {} and fs.corpus == "a+b"
     assert (tmp_path / "data" / "features-cache").is_dir()  # not inside the corpus folders
     fd = prepare_fold(fs, [0, 1, 2, 3], [4, 5])
     assert len(fd.synthetic.train) == 0 and fd.normalisers["synthetic"] is None
-    with pytest.raises(run.InputError, match="only M1 and the baselines"):
-        run.load_data(Job(data=data, data_dir=str(tmp_path / "data")))
+    with pytest.raises(jobs.InputError, match="only M1 and the baselines"):
+        loading.load_data(Job(data=data, data_dir=str(tmp_path / "data")))
 
 
 @pytest.mark.slow

@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the demo job (:func:`hmjax.protocol.run_demo`); its exit status."""
     from hmjax.protocol import run_demo  # starts JAX: after --host-devices, not for --help
-    from hmjax.protocol.run import DEMO_SEEDS
+    from hmjax.protocol.jobs import DEMO_SEEDS
 
     status = run_demo(
         args.out,

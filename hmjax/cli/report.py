@@ -29,7 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Write the report and print its path; exit 2, with one line on stderr, for bad input."""
-    from hmjax.protocol.run import InputError, report
+    from hmjax.protocol.jobs import InputError
+    from hmjax.protocol.reports import report
 
     try:
         path = report(args.out, args.config_hash, variants=args.variants)

@@ -34,7 +34,10 @@ from hmjax.protocol.folds import (
     prepare_fold,
     validation_split,
 )
-from hmjax.protocol.run import Job, load_data, render, reproduce, run_demo, sweep
+from hmjax.protocol.jobs import Job
+from hmjax.protocol.loading import load_data
+from hmjax.protocol.reports import render
+from hmjax.protocol.run import reproduce, run_demo, sweep
 from hmjax.protocol.select import select_from_grid
 from hmjax.protocol.tables import table1
 from hmjax.protocol.train import train_conditions

@@ -58,7 +58,7 @@ class ProtocolInputError(CompactHydraException):
 def _run(protocol, cfg: DictConfig, what: str) -> None:
     """Run ``protocol`` (:func:`~hmjax.protocol.run.reproduce` or ``sweep``) on ``cfg``;
     turn bad input and failed units into one message each."""
-    from hmjax.protocol.run import InputError, Job
+    from hmjax.protocol.jobs import InputError, Job
 
     job = Job.from_hydra(cfg)
     try:
@@ -89,7 +89,8 @@ def sweep_main(cfg: DictConfig) -> None:
 @hydra.main(version_base="1.3", config_path=CONFIG_DIR, config_name="collect")
 def collect_main(cfg: DictConfig) -> None:
     """Merge parts, write ``results.parquet``, ``table1.md`` and figures."""
-    from hmjax.protocol.run import Job, render
+    from hmjax.protocol.jobs import Job
+    from hmjax.protocol.reports import render
 
     job = Job.from_hydra(cfg)
     if render(job) is None:

@@ -268,7 +268,7 @@ def build_study(
     tick = time.perf_counter()
     root = Path(corpus_root) if corpus_root is not None else DEMO_CORPUS
     if corpus_root is None and not (root / "speakers.csv").is_file():
-        from hmjax.protocol.run import ensure_demo_corpus
+        from hmjax.protocol.loading import ensure_demo_corpus
 
         ensure_demo_corpus(root, demo_minutes, 0, progress=progress)
     fs = load_feature_set(root, parallel_root, progress=progress)
