@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 
 from hmjax.protocol import results, stats, tables
+from hmjax.protocol.config import CONDITIONS
 
 nbformat = pytest.importorskip("nbformat")
 
@@ -97,7 +98,7 @@ def _result_set(root, rng):
     metrics += [f"{m}_mismatched" for m, _ in tables.COLUMNS if m.startswith("cca")]
     for fold in (0, 1):
         rows = []
-        for c in stats.ORDER:
+        for c in CONDITIONS:
             base = dict(condition=c, fold=fold, num_states=4, iteration=2, corpus="simulated")
             rows += [dict(base, metric=m, value=rng.uniform(0.1, 0.9)) for m in metrics]
             for u in range(6):

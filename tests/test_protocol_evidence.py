@@ -25,9 +25,10 @@ from hmjax.protocol import config as pconfig
 from hmjax.protocol.score import table1_rows
 from hmjax.protocol.stats import compare, conclusions, conclusions_text, strength
 from hmjax.protocol.tables import table1
+from hmjax.protocol.variants import SYNTHESIS_VARIANTS
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-VARIANTS = pconfig.SYNTHESIS_VARIANTS
+VARIANTS = SYNTHESIS_VARIANTS
 
 
 def _settings(**eval_options):

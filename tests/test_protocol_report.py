@@ -7,6 +7,7 @@ import pytest
 from scipy import stats as scipy_stats
 
 from hmjax.protocol import stats, tables
+from hmjax.protocol.config import CONDITIONS
 
 FOLDS = 5
 # Differences from C1 per fold: p < 0.01, 0.01 <= p < 0.05, p >= 0.05, and none at all (the
@@ -86,7 +87,7 @@ def test_table1_puts_each_metrics_mark_after_its_mean_and_std(rng):
     rows, values = _fold_rows(rng)
     table = tables.table1(rows)
     header = _cells(table, "Condition")
-    for c in stats.ORDER:
+    for c in CONDITIONS:
         cells = dict(zip(header, _cells(table, c), strict=True))
         assert (cells["K"], cells["iter"]) == ("4", "2")
         for metric, label in (("cca_sh_turn", "CCA_s&h turn"), ("kld", "KLD")):
@@ -102,7 +103,7 @@ def test_table1_puts_each_metrics_mark_after_its_mean_and_std(rng):
             assert cells[label] == expected, (c, metric)
         assert cells["CCA_h turn"] == "–"  # no rows: no number, no mark
     assert "* p < 0.05, † p < 0.01" in table
-    marked = [_cells(table, c)[3] for c in stats.ORDER]
+    marked = [_cells(table, c)[3] for c in CONDITIONS]
     assert [("†" in x, "*" in x) for x in marked] == [
         (True, False),  # M1
         (False, False),  # C1

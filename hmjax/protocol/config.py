@@ -14,92 +14,46 @@ from dataclasses import asdict, dataclass, field
 from typing import NamedTuple
 
 from hmjax.eval.baselines import WobblerParams
+from hmjax.protocol.variants import SYNTHESIS_VARIANTS, SynthesisSpec
 
 __all__ = [
-    "CONDITIONS",
-    "FOLD_RULES",
-    "RELEASES",
     "AdaptConfig",
     "BASELINES",
     "BaselinesConfig",
+    "CONDITIONS",
     "Choice",
     "ConditionsConfig",
     "DataConfig",
     "EvalConfig",
+    "FOLD_RULES",
     "FeaturesConfig",
     "LauncherConfig",
     "ModelConfig",
-    "SYNTHESIS_VARIANTS",
+    "RELEASES",
     "Settings",
-    "SynthesisSpec",
     "TrainConfig",
-    "synthesis_label",
 ]
 
-#: Corpus releases read by their own reader of :mod:`hmjax.data.corpus` (source = layout name).
+
 RELEASES = ("iemocap", "beat", "genea", "zeggs", "beat2")
+
+
 SOURCES = ("demo", "folder", "simulated_features", *RELEASES)
+
+
 #: How CV folds are made (:func:`hmjax.protocol.folds.make_folds`).
 FOLD_RULES = ("session", "speaker", "take")
+
+
 #: The fold rule of ``data.folds=auto``, by source (others: ``speaker``).
 DEFAULT_FOLDS = {"iemocap": "session", "zeggs": "take"}
+
+
 CONDITIONS = ("M1", "C1", "C2", "C3-1", "C3-2")
+
+
 #: Trivial generators scored beside the conditions (:func:`hmjax.protocol.score.baseline_motion`).
 BASELINES = ("still", "wobbler", "shuffled", "original")
-#: The synthesis variants compared by default (:class:`SynthesisSpec` labels).
-SYNTHESIS_VARIANTS = (
-    "mmse",
-    "mmse+lp4",
-    "viterbi+lp4",
-    "sample+lp4",
-    "mmse_residual+lp4",
-    "mmse+lp4+scaled",
-)
-
-
-class SynthesisSpec(NamedTuple):
-    """One synthesis variant: a method of :func:`hmjax.synthesize`, an optional low-pass and
-    an optional calibrated gain. Its label is ``METHOD[+lpHZ][+scaled]``: ``mmse`` (the
-    paper's), ``mmse+lp4`` (4 Hz zero-phase low-pass), ``mmse+lp4+scaled`` (deviations from
-    the model's neutral pose scaled per axis so that the training speech's synthesized
-    motion has the training head's std, :func:`hmjax.jdbn.synthesis.calibrate_gain`)."""
-
-    method: str
-    smooth_hz: float | None = None
-    scaled: bool = False
-
-    @property
-    def label(self) -> str:
-        return synthesis_label(self.method, self.smooth_hz, self.scaled)
-
-    @classmethod
-    def parse(cls, label: str) -> SynthesisSpec:
-        """The spec of a label (``ValueError`` naming the bad part)."""
-        from hmjax.jdbn.synthesis import METHODS
-
-        method, *mods = str(label).split("+")
-        if method not in METHODS:
-            raise ValueError(f"synthesis {label!r}: method {method!r} is not one of {METHODS}")
-        smooth, scaled = None, False
-        for mod in mods:
-            if mod == "scaled":
-                scaled = True
-            elif mod.startswith("lp"):
-                try:
-                    smooth = float(mod[2:])
-                except ValueError:
-                    smooth = -1.0
-                if not 0 < smooth < 60:
-                    raise ValueError(f"synthesis {label!r}: {mod!r} needs a cutoff in (0, 60) Hz")
-            else:
-                raise ValueError(f"synthesis {label!r}: unknown part {mod!r} (lpHZ or scaled)")
-        return cls(method, smooth, scaled)
-
-
-def synthesis_label(method: str, smooth_hz: float | None = None, scaled: bool = False) -> str:
-    """The :class:`SynthesisSpec` label of a method, low-pass and gain."""
-    label = method + (f"+lp{smooth_hz:g}" if smooth_hz is not None else "")
-    return label + ("+scaled" if scaled else "")
 
 
 def _at_least(group: str, minimum: float, **values) -> None:

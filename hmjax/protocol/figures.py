@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from hmjax.protocol.stats import BASELINES, ORDER, ROWS, _units
+from hmjax.protocol.config import BASELINES, CONDITIONS
+from hmjax.protocol.stats import ROWS, _units
 
 __all__ = ["figure2", "histogram_figure", "metric_figure", "trajectory_figure"]
 
@@ -210,7 +211,7 @@ def metric_figure(rows: pd.DataFrame, path: str | Path, *, corpus: str = "") -> 
     nrows = -(-len(panels) // ncols)
     fig = Figure(figsize=(5.2 * ncols, 3.4 * nrows + 0.8))
     axes = fig.subplots(nrows, ncols, squeeze=False)
-    colours = {c: ("tab:blue" if c in ORDER else "tab:gray") for c in names}
+    colours = {c: ("tab:blue" if c in CONDITIONS else "tab:gray") for c in names}
     jitter = np.random.default_rng(0)
     for ax, (metric, title) in zip(axes.flat, panels, strict=False):
         data = [
@@ -271,7 +272,7 @@ def histogram_figure(rows: pd.DataFrame, path: str | Path, *, corpus: str = "") 
         sub = hist[hist.metric == f"hist_{kind}"]
         fold = rows[rows.level == "fold"]
         table = set(zip(fold.condition, fold.synthesis, strict=True))
-        first = next((c for c in ORDER if c in set(sub.condition)), None)
+        first = next((c for c in CONDITIONS if c in set(sub.condition)), None)
         curves = sub.groupby(["condition", "synthesis", "bin"]).value.mean()
         for (condition, label), curve in curves.groupby(level=[0, 1]):
             curve = curve.droplevel([0, 1])

@@ -10,7 +10,8 @@ from tqdm.auto import tqdm
 
 from hmjax.protocol.config import Settings
 from hmjax.protocol.folds import FoldData, pack_fold
-from hmjax.protocol.score import ScoredPart, fold_rows, scored_parts, synthesize_many
+from hmjax.protocol.rows import fold_rows
+from hmjax.protocol.score import ScoredPart, scored_parts, synthesize_many
 from hmjax.protocol.train import adapt_c3, train_c2, train_m1
 
 __all__ = ["grid_rows"]

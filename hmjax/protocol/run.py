@@ -23,10 +23,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from hmjax.protocol import results as results_io
-from hmjax.protocol.config import (
-    DataConfig,
-    LauncherConfig,
-)
+from hmjax.protocol.config import DataConfig, LauncherConfig
 from hmjax.protocol.jobs import DEMO_SEEDS, SWEEP_KEY, Job
 from hmjax.protocol.loading import _load, check_data
 from hmjax.protocol.reports import render

@@ -5,7 +5,7 @@
 - :class:`ScoredPart` / :func:`scored_parts`: each kind of test speech (natural for M1, the
   parallel corpus for the other conditions) with its scorer.
 - :func:`synthesize_many`: MMSE head motion of one speech set under several models at once;
-  :func:`synthesize_spec`: one synthesis variant (:class:`~hmjax.protocol.config.SynthesisSpec`).
+  :func:`synthesize_spec`: one synthesis variant (:class:`~hmjax.protocol.variants.SynthesisSpec`).
 - :func:`baseline_motion`: the trivial generators (still, wobbler, shuffled, original).
 - :func:`table1_rows`: train (:func:`~hmjax.protocol.train.train_conditions`) and score the
   conditions, their synthesis variants and the baselines on one fold and seed.
@@ -31,23 +31,25 @@ from hmjax.jdbn.batching import unpack
 from hmjax.jdbn.decode import prepare, smooth_batch
 from hmjax.jdbn.synthesis import calibrate_gain, lowpass
 from hmjax.jdbn.synthesis import synthesize as synthesize_method
-from hmjax.protocol.config import Settings, SynthesisSpec, synthesis_label
+from hmjax.protocol.config import Settings
 from hmjax.protocol.folds import FoldData, Part, pack_fold
+from hmjax.protocol.rows import AXES, HISTOGRAMS, fold_rows, histogram_rows, utterance_rows
 from hmjax.protocol.train import train_conditions
+from hmjax.protocol.variants import SynthesisSpec, synthesis_label
 
 __all__ = [
     "Examples",
-    "Scorer",
     "ScoredPart",
+    "Scorer",
     "Trajectory",
     "baseline_motion",
     "evaluate",
     "reference",
+    "scored_parts",
     "synthesize",
     "synthesize_many",
     "synthesize_spec",
     "table1_rows",
-    "scored_parts",
 ]
 
 
@@ -172,10 +174,6 @@ class Scorer:
         return out
 
 
-#: The histograms of :func:`hmjax.eval.motion.motion_histogram` that are scored and stored.
-HISTOGRAMS = ("velocity", "acceleration")
-HISTOGRAM_BINS = {"velocity": motion.VELOCITY_BINS, "acceleration": motion.ACCELERATION_BINS}
-AXES = ("pitch", "yaw", "roll")
 #: The metrics beyond the paper's, in report order.
 MODERN_METRICS = (
     "beat_consistency",
@@ -265,73 +263,6 @@ def reference(fd: FoldData, rng, max_pairs: int = 2000) -> dict[str, float]:
     }
 
 
-def _row(condition, fold, num_states, iteration, metric, value, *, extra=None, **columns):
-    """One long-format row (``split="test"``, ``level="fold"`` unless ``columns`` say)."""
-    row = dict(
-        condition=condition,
-        fold=fold,
-        num_states=num_states,
-        iteration=iteration,
-        split="test",
-        level="fold",
-        utterance="",
-        voice="",
-        metric=metric,
-        value=float(value),
-    )
-    row.update(columns)
-    row.update(extra or {})
-    return row
-
-
-def fold_rows(condition, fold, num_states, iteration, values, split, extra=None):
-    """Long-format rows of one condition's aggregate metrics (``level="fold"``)."""
-    return [
-        _row(condition, fold, num_states, iteration, m, v, split=split, extra=extra)
-        for m, v in values.items()
-    ]
-
-
-def utterance_rows(condition, fold, num_states, iteration, per, part: Part, extra=None):
-    """Long-format rows of one condition's per-utterance metrics (``level="utterance"``)."""
-    return [
-        _row(
-            condition,
-            fold,
-            num_states,
-            iteration,
-            metric,
-            v,
-            level="utterance",
-            utterance=utt,
-            voice=voice,
-            extra=extra,
-        )
-        for metric, values in per.items()
-        for utt, voice, v in zip(part.ids, part.voices, values, strict=True)
-    ]
-
-
-def histogram_rows(condition, fold, num_states, iteration, hists, extra=None):
-    """Long-format rows of normalised motion histograms (``level="histogram"``; ``bin`` is
-    each bin's left edge, :data:`hmjax.eval.motion.VELOCITY_BINS` ...)."""
-    return [
-        _row(
-            condition,
-            fold,
-            num_states,
-            iteration,
-            f"hist_{kind}",
-            value,
-            level="histogram",
-            bin=float(edge),
-            extra=extra,
-        )
-        for kind, counts in hists.items()
-        for edge, value in zip(HISTOGRAM_BINS[kind][:-1], counts, strict=True)
-    ]
-
-
 def synthesize_spec(
     params, speech, spec: SynthesisSpec, key, *, draws: int = 1, calibration: Part | None = None
 ) -> list[list[np.ndarray]]:
@@ -362,6 +293,8 @@ def synthesize_spec(
 
 #: Frames of the training part a ``+scaled`` variant calibrates its gain on.
 CALIBRATION_FRAMES = 60_000
+
+
 #: Synthesis methods that draw at random (diversity is measured between their draws).
 RANDOM_METHODS = frozenset({"sample", "mmse_residual"})
 

@@ -10,9 +10,9 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from hmjax.protocol.config import BASELINES, CONDITIONS
+
 __all__ = [
-    "BASELINES",
-    "ORDER",
     "ROWS",
     "Conclusion",
     "compare",
@@ -23,9 +23,7 @@ __all__ = [
 ]
 
 #: Table 1's rows: the conditions, then the baselines.
-ORDER = ("M1", "C1", "C2", "C3-1", "C3-2")
-BASELINES = ("still", "wobbler", "shuffled", "original")
-ROWS = ORDER + BASELINES
+ROWS = CONDITIONS + BASELINES
 
 
 def _mark(p: float) -> str:
@@ -69,7 +67,9 @@ def utterance_tests(rows: pd.DataFrame, metric: str, baseline: str = "C1") -> di
     conditions = set(utt.condition)
     if baseline not in conditions:
         return out
-    for c in sorted(conditions - {baseline}, key=lambda c: ORDER.index(c) if c in ORDER else 9):
+    for c in sorted(
+        conditions - {baseline}, key=lambda c: CONDITIONS.index(c) if c in CONDITIONS else 9
+    ):
         if c == "M1" or c in BASELINES:  # natural speech: pair sentences (voices averaged)
             a, b = by_sentence[c], by_sentence[baseline]
         else:

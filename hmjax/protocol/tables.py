@@ -17,9 +17,8 @@ from collections.abc import Mapping
 import numpy as np
 import pandas as pd
 
+from hmjax.protocol.config import BASELINES, CONDITIONS
 from hmjax.protocol.stats import (
-    BASELINES,
-    ORDER,
     PAPER_ORDERINGS,
     ROWS,
     _mark,
@@ -123,7 +122,7 @@ def table1(rows: pd.DataFrame, corpus: str | None = None) -> str:
     simulated = "simulated" in corpus.lower()
     rules = set(rows.fold_by.dropna()) if "fold_by" in rows else set()
     synthesis = (
-        sorted(set(rows[rows.condition.isin(ORDER)].synthesis)) if "synthesis" in rows else []
+        sorted(set(rows[rows.condition.isin(CONDITIONS)].synthesis)) if "synthesis" in rows else []
     )
     lines = [
         f"# Table 1 — {CORPUS_NAMES.get(corpus, corpus)}"
