@@ -9,7 +9,8 @@ from optional_tools import require_tts_wheels
 
 from hmjax.data.parallel import AlignmentError, align, fill_silence, resample
 from hmjax.data.parallel.forced import force_align
-from hmjax.data.parallel.psola import dtw_path, plan_segments
+from hmjax.data.parallel.measure import dtw_path
+from hmjax.data.parallel.psola import plan_segments
 from hmjax.data.parallel.silence import zero_runs
 from hmjax.data.tts import synthesize
 
@@ -109,7 +110,7 @@ def test_real_tts_pair_aligned_to_other_timing():
 
 def test_report_catches_a_wrong_warp():
     """The DTW measurement is not a restatement of the plan: a bad output is flagged."""
-    from hmjax.data.parallel.psola import measure_boundaries
+    from hmjax.data.parallel.measure import measure_boundaries
 
     x = bursts([(a, b) for _, a, b in SRC], 1.5, F0S)
     shifted = np.concatenate([np.zeros(int(0.05 * SR), np.float32), x])[: x.size]
@@ -248,7 +249,7 @@ def test_fill_silence_without_reference_and_with_other_rate():
 
 
 def test_banded_dtw_equals_dense_when_the_band_is_everything():
-    from hmjax.data.parallel.psola import dtw_path_banded
+    from hmjax.data.parallel.measure import dtw_path_banded
 
     rng = np.random.default_rng(1)
     a, b = rng.standard_normal((30, 4)), rng.standard_normal((41, 4))
