@@ -9,7 +9,7 @@ import json
 import pytest
 from study_fixtures import chromium, clips, lines, play, request, serving, tiny_study
 
-from hmjax.study.serve import read_assignments
+from hmjax.study.store import read_assignments
 
 pytestmark = pytest.mark.slow
 

@@ -15,7 +15,8 @@ from study_fixtures import clips, lines, request, serving, tiny_study
 
 from hmjax.study.analyze import analyze, read_ratings
 from hmjax.study.layout import StudyError, load_study, write_study
-from hmjax.study.serve import MAX_BODY, ApiError, RatingStore
+from hmjax.study.serve import MAX_BODY
+from hmjax.study.store import ApiError, RatingStore
 
 CONDITIONS = ("C1", "C2", "C3-1")
 # The clips are made by an ffmpeg subprocess (fork + exec at once), which JAX's fork warning

@@ -16,7 +16,8 @@ from typing import NamedTuple
 
 from hmjax.study.build import CONDITIONS, build_study
 from hmjax.study.layout import StudyError
-from hmjax.study.serve import MAX_RATERS, TIMEOUT, make_server
+from hmjax.study.serve import TIMEOUT, make_server
+from hmjax.study.store import MAX_RATERS
 
 __all__ = ["Command", "analyze", "build", "serve"]
 
