@@ -2,7 +2,7 @@
 
 :class:`ServeConfig` (binding, token, limits), :class:`ModelRegistry` (models loaded and
 warmed once), :func:`make_app` (the Starlette app), :class:`Server` / :func:`serve`
-(uvicorn). The WebSocket protocol and its close codes: :mod:`hmjax.serve.protocol`.
+(uvicorn). The WebSocket protocol and its close codes: :mod:`hmjax.serve.session`.
 """
 
 from hmjax.serve.app import make_app

@@ -3,7 +3,7 @@
 Routes: ``GET /`` (the page), ``/static/...``, ``GET /healthz``, ``GET /openapi.json``,
 ``POST /v1/speak``, ``WS /v1/stream`` (the client's PCM in, head frames out) and
 ``WS /v1/speak-stream`` (text in, TTS audio and head frames out). The wire protocol and
-the close codes are in :mod:`hmjax.serve.protocol`.
+the close codes are in :mod:`hmjax.serve.session`.
 
 Compute (TTS, Praat, the smoother) runs in worker processes (:mod:`hmjax.serve.pool`),
 so the event loop only moves messages; each stream's steps run one after another, in
@@ -20,8 +20,6 @@ import base64
 import contextlib
 import io
 import itertools
-import math
-import numbers
 import time
 from email.message import Message
 from pathlib import Path
@@ -38,10 +36,11 @@ from starlette.routing import Mount, Route, WebSocketRoute
 from starlette.staticfiles import StaticFiles
 from starlette.websockets import WebSocket
 
+from hmjax._util.checks import check_number
 from hmjax._util.errors import BadInputError
 from hmjax.data.features.prosody import check_rate
 from hmjax.live.agent.options import FPS, MAX_EXPRESSIVENESS
-from hmjax.serve import protocol as p
+from hmjax.serve import session as p
 from hmjax.serve.client_json import loads, peer
 from hmjax.serve.config import ServeConfig
 from hmjax.serve.errors import (
@@ -78,12 +77,7 @@ def _fields(message: dict, allowed: set[str], required: set[str] = frozenset()) 
 
 
 def _number(message: dict, name: str, default: float, low: float, high: float) -> float:
-    value = message.get(name, default)
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
-        raise RequestError(f"{name} must be a number, got {value!r}")
-    if not low <= value <= high:
-        raise RequestError(f"{name} must be in [{low:g}, {high:g}], got {value:g}")
-    return float(value)
+    return float(check_number(message.get(name, default), name, low, high, error=RequestError))
 
 
 def _text(message: dict, limit: int) -> str:
@@ -275,11 +269,11 @@ class Service:
     # --- WebSockets
 
     async def stream(self, ws: WebSocket) -> None:
-        """``WS /v1/stream``: see :mod:`hmjax.serve.protocol`."""
+        """``WS /v1/stream``: see :mod:`hmjax.serve.session`."""
         await p.run(ws, self, self._stream)
 
     async def speak_stream(self, ws: WebSocket) -> None:
-        """``WS /v1/speak-stream``: see :mod:`hmjax.serve.protocol`."""
+        """``WS /v1/speak-stream``: see :mod:`hmjax.serve.session`."""
         await p.run(ws, self, self._speak_stream)
 
     async def _stream(self, s: p.Session) -> None:
@@ -407,7 +401,7 @@ def _expressiveness(message: dict) -> float:
 
 def _sample_rate(value) -> int:
     """A declared sample rate: a whole number of Hz that F0 analysis can use, at most
-    :data:`~hmjax.serve.protocol.MAX_SAMPLE_RATE`."""
+    :data:`~hmjax.serve.session.MAX_SAMPLE_RATE`."""
     try:
         rate = check_rate(value)
     except BadInputError as err:

@@ -1,7 +1,7 @@
 """What ``hmjax serve`` refuses, and how each refusal answers: the WebSocket close code
 (``code``) and the HTTP status (``status``) of every client error.
 
-The close codes and when they are used are listed in :mod:`hmjax.serve.protocol`.
+The close codes and when they are used are listed in :mod:`hmjax.serve.session`.
 """
 
 from __future__ import annotations

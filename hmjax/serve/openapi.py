@@ -1,7 +1,7 @@
 """The OpenAPI 3.1 description of ``hmjax serve``'s HTTP endpoints (``GET /openapi.json``).
 
 The WebSocket endpoints cannot be described in OpenAPI; the document's description points
-to their protocol (:mod:`hmjax.serve.protocol`, and the README).
+to their protocol (:mod:`hmjax.serve.session`, and the README).
 """
 
 from __future__ import annotations
@@ -120,7 +120,7 @@ def openapi_spec(limits: Limits, voices: list[str]) -> dict:
                 "Head motion for speech (jDBN, Sadoughi & Busso 2016). The WebSockets "
                 "/v1/stream (int16 PCM in, head frames out) and /v1/speak-stream (text in, TTS "
                 "audio and head frames out) are described in the README and in "
-                "hmjax.serve.protocol."
+                "hmjax.serve.session."
             ),
         },
         "paths": {

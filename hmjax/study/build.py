@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from hmjax._util.errors import BadInputError
+from hmjax.data.formats.motion import HEAD_FPS as FPS
 from hmjax.study.layout import Study, StudyError, check_conditions, write_study
 
 __all__ = [
@@ -54,7 +55,6 @@ __all__ = [
 #: Conditions a study can show. M1 is driven by natural speech and so has no place in a
 #: study of TTS-driven motion; ``original`` is the recorded head motion.
 CONDITIONS = ("original", "C1", "C2", "C3-1", "C3-2")
-FPS = 120.0
 DEMO_CORPUS = Path("outputs/data/demo-corpus")
 
 

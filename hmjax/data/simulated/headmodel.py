@@ -54,9 +54,9 @@ import numpy as np
 from scipy.ndimage import binary_closing, uniform_filter1d
 from scipy.signal import bilinear, lfilter
 
-__all__ = ["HeadStyle", "second_order", "simulate_head"]
+from hmjax.data.formats.motion import HEAD_FPS as FPS
 
-FPS = 120.0
+__all__ = ["HeadStyle", "second_order", "simulate_head"]
 
 
 class HeadStyle(NamedTuple):

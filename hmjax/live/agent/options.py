@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import numbers
 import os
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
+from hmjax._util.checks import check_number
+from hmjax.data.formats.motion import HEAD_FPS as FPS  # the motion's frame rate
 from hmjax.data.tts import TTSError, check_sentence
 
 __all__ = [
@@ -22,7 +23,6 @@ __all__ = [
     "check_text",
 ]
 
-FPS = 120.0  # the synthesized motion's frame rate
 MAX_SIZE = 4096  # pixels per panel
 MAX_MINUTES = 24 * 60.0  # a day of simulated audio for a default model
 MAX_EXPRESSIVENESS = 10.0  # ten times the training corpus' amplitude
@@ -55,11 +55,7 @@ def check_out(out_dir: Path) -> Path:
 
 def _number(value, name: str, *, integer: bool = False):
     """``value`` if it is a real (whole) number, not a bool or a string; else SpeakError."""
-    kinds = numbers.Integral if integer else numbers.Real
-    if isinstance(value, bool) or not isinstance(value, kinds):
-        kind = "a whole number" if integer else "a number"
-        raise SpeakError(f"{name} must be {kind}, got {value!r}")
-    return value
+    return check_number(value, name, integer=integer, error=SpeakError)
 
 
 def check_options(size, video_fps, smooth_hz, minutes) -> float | None:

@@ -40,11 +40,11 @@ exaggerated. It may be changed between pushes.
 from __future__ import annotations
 
 import math
-import numbers
 from pathlib import Path
 
 import numpy as np
 
+from hmjax._util.checks import check_number
 from hmjax._util.errors import BadInputError
 from hmjax.data.features import FeatureConfig, SpeechNormaliser
 from hmjax.data.features.prosody import ProsodyConfig, check_rate, float_samples
@@ -143,11 +143,7 @@ def stream_gain(
 
 
 def _number(value, name: str, low: float, high: float = math.inf) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise StreamError(f"{name} must be a number, got {value!r}")
-    if not low <= value <= high:  # also refuses NaN
-        raise StreamError(f"{name} must be in [{low:g}, {high:g}], got {value}")
-    return float(value)
+    return float(check_number(value, name, low, high, error=StreamError))
 
 
 def _samples(chunk) -> np.ndarray:
