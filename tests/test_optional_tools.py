@@ -5,7 +5,7 @@ PATH, a test that needs it skips naming the tool and its install command (a user
 from __future__ import annotations
 
 import pytest
-from optional_tools import INSTALL, missing, need
+from helpers.optional_tools import INSTALL, missing, need
 
 from hmjax.data.tts import festival, marytts
 
