@@ -13,12 +13,15 @@ Hydra groups instantiate; each condition's K and iterations), :mod:`~hmjax.proto
 (speaker-disjoint folds, validation split, per-fold normalisation into
 ``FoldData(natural=Split(train=Part, test=Part), synthetic=Split(...))``),
 :mod:`~hmjax.protocol.train` (which condition trains which jDBN),
-:mod:`~hmjax.protocol.score` (metrics, Table 1's rows of a fold),
+:mod:`~hmjax.protocol.variants` (the synthesis variants), :mod:`~hmjax.protocol.score` (metrics,
+Table 1's rows of a fold), :mod:`~hmjax.protocol.rows` (long-format result rows),
 :mod:`~hmjax.protocol.grid` (Figure 2's grid), :mod:`~hmjax.protocol.results` (parquet
 parts), :mod:`~hmjax.protocol.tables` (Table 1), :mod:`~hmjax.protocol.stats` (t-tests,
 conclusions), :mod:`~hmjax.protocol.figures` (Figure 2, trajectories),
 :mod:`~hmjax.protocol.select` (K and iterations from the grid),
-:mod:`~hmjax.protocol.run` (jobs writing parquet parts), :mod:`~hmjax.protocol.apps`
+:mod:`~hmjax.protocol.jobs`, :mod:`~hmjax.protocol.loading`, :mod:`~hmjax.protocol.units`,
+:mod:`~hmjax.protocol.reports` and :mod:`~hmjax.protocol.run` (jobs writing parquet parts and
+the entry points), :mod:`~hmjax.protocol.apps`
 (the Hydra entry points). The five conditions are listed in
 :data:`hmjax.protocol.config.CONDITIONS`.
 """
