@@ -509,8 +509,8 @@ def test_an_interrupted_run_resumes_where_it_stopped(tiny_run, tmp_path):
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
                           cwd=ROOT, timeout=300)  # fmt: skip
     assert proc.returncode != 0 and "KeyboardInterrupt" in proc.stderr, proc.stderr[-2000:]
-    kept = _parts(out)
-    assert len(kept) == 1, sorted(kept)
+    kept = _parts(out)  # the first part, and what the grid had trained (kept on interrupt)
+    assert 1 <= len(kept) < 4 and not any(n.startswith("part-cv-") for n in kept), sorted(kept)
     assert not list(out.glob("results/**/.*.tmp"))  # no half-written part left visible
     text = _reproduce(out)
     for stage in ("grid", "cv"):
