@@ -54,3 +54,25 @@ def test_imports_pay_only_for_what_they_need(module, heavy):
     code = f"import sys, {module}; print(sorted(set({sorted(heavy)!r}) & set(sys.modules)))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_modules_resolve_as_attributes_after_import_hmjax():
+    """``hmjax.jdbn.unconstrained.batch_covariance_floor`` after a bare ``import hmjax``, as
+    the README and the notebooks write them."""
+    code = (
+        "import hmjax\n"
+        "for dotted in ('jdbn.unconstrained.batch_covariance_floor', 'jdbn.emissions.featurize', "
+        "'_util.devices.lanes_mesh', 'data.formats.bvh.read_bvh', 'eval.cca.turn_cca', "
+        "'live.stream.HeadMotionStream', 'render.video.render_video'):\n"
+        "    value = hmjax\n"
+        "    for part in dotted.split('.'):\n"
+        "        value = getattr(value, part)\n"
+        "    assert callable(value), dotted\n"
+        "try:\n"
+        "    hmjax.jdbn.no_such_module\n"
+        "except AttributeError as err:\n"
+        "    print(err)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert "module 'hmjax.jdbn' has no attribute 'no_such_module'" in out.stdout

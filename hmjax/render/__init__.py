@@ -47,7 +47,7 @@ __all__ = [
 ]
 
 
-__getattr__, __dir__ = lazy_exports("hmjax.render", _EXPORTS, globals())
+__getattr__, __dir__ = lazy_exports("hmjax.render", _EXPORTS, globals(), submodules=True)
 
 if TYPE_CHECKING:  # for type checkers and IDEs
     from hmjax.render.head import HeadMesh, head_mesh

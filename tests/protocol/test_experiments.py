@@ -18,9 +18,10 @@ from hydra.utils import instantiate
 
 from hmjax.protocol import (
     Job,
+    jobs,
+    loading,
     make_folds,
     prepare_fold,
-    run,
     simulate_feature_set,
     validation_split,
 )
@@ -174,24 +175,24 @@ def test_bad_data_raises_an_input_error_naming_the_problem(tmp_path):
         data = pconfig.DataConfig(source="folder", root=str(root))
         features = pconfig.FeaturesConfig(num_workers=1)
         job = Job(data=data, features=features, launcher=pconfig.LauncherConfig(progress=False))
-        return run.load_data(job)
+        return loading.load_data(job)
 
-    with pytest.raises(run.InputError, match="no such corpus folder"):
+    with pytest.raises(jobs.InputError, match="no such corpus folder"):
         load(tmp_path / "missing")
     (tmp_path / "empty").mkdir()
-    with pytest.raises(run.InputError, match="the corpus is empty"):
+    with pytest.raises(jobs.InputError, match="the corpus is empty"):
         load(tmp_path / "empty")
-    with pytest.raises(run.InputError, match="no utterance .* has both"):
+    with pytest.raises(jobs.InputError, match="no utterance .* has both"):
         load(_excluded_corpus(tmp_path / "excluded"))
     fs = simulate_feature_set(0, num_utterances=40, median_s=1.0)  # 10 speakers, 5 sessions
     job = Job(eval=pconfig.EvalConfig(num_folds=7))  # more folds than sessions: by speaker
-    run.check_data(job, fs, validation=True, folds=True)
+    loading.check_data(job, fs, validation=True, folds=True)
     job = Job(eval=pconfig.EvalConfig(num_folds=11))  # more folds than speakers
-    with pytest.raises(run.InputError, match="eval.num_folds=11: .* need >= 11 speakers"):
-        run.check_data(job, fs, validation=True, folds=True)
+    with pytest.raises(jobs.InputError, match="eval.num_folds=11: .* need >= 11 speakers"):
+        loading.check_data(job, fs, validation=True, folds=True)
     one = fs.subset([i for i, s in enumerate(fs.speakers) if s == fs.speakers[0]])
-    with pytest.raises(run.InputError, match="validation split .* >= 2 speakers"):
-        run.check_data(job, one, validation=True, folds=False)
+    with pytest.raises(jobs.InputError, match="validation split .* >= 2 speakers"):
+        loading.check_data(job, one, validation=True, folds=False)
 
 
 def test_folds_are_speaker_and_session_disjoint_and_normalised_on_train():

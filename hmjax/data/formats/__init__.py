@@ -82,7 +82,7 @@ __all__ = [
 ]
 
 
-__getattr__, __dir__ = lazy_exports("hmjax.data.formats", _EXPORTS, globals())
+__getattr__, __dir__ = lazy_exports("hmjax.data.formats", _EXPORTS, globals(), submodules=True)
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs
