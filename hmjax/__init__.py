@@ -20,6 +20,7 @@ _EXPORTS = {
     "log_likelihood": "hmjax.jdbn.decode",
     "most_likely_states": "hmjax.jdbn.decode",
     "posteriors": "hmjax.jdbn.decode",
+    "lanes_mesh": "hmjax._util.devices",
     "set_host_device_count": "hmjax._util.devices",
     "FitInfo": "hmjax.jdbn.em",
     "SuffStats": "hmjax.jdbn.em",
@@ -56,7 +57,7 @@ __getattr__, __dir__ = lazy_exports("hmjax", _EXPORTS, globals(), submodules=Tru
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs
-    from hmjax._util.devices import set_host_device_count
+    from hmjax._util.devices import lanes_mesh, set_host_device_count
     from hmjax.data.formats.model import load, save
     from hmjax.jdbn.batching import Batch, Layout, pack, unpack
     from hmjax.jdbn.decode import log_likelihood, most_likely_states, posteriors
