@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from hmjax._util.markdown import table_row, table_rule
 from hmjax.protocol.config import BASELINES, CONDITIONS
 
 __all__ = [
@@ -67,9 +68,8 @@ def utterance_tests(rows: pd.DataFrame, metric: str, baseline: str = "C1") -> di
     conditions = set(utt.condition)
     if baseline not in conditions:
         return out
-    for c in sorted(
-        conditions - {baseline}, key=lambda c: CONDITIONS.index(c) if c in CONDITIONS else 9
-    ):
+    rank = {c: i for i, c in enumerate(CONDITIONS + BASELINES)}  # a total order, not a set's
+    for c in sorted(conditions - {baseline}, key=lambda c: (rank.get(c, len(rank)), c)):
         if c == "M1" or c in BASELINES:  # natural speech: pair sentences (voices averaged)
             a, b = by_sentence[c], by_sentence[baseline]
         else:
@@ -260,8 +260,8 @@ def conclusions_text(rows: pd.DataFrame) -> str:
             "Models against the baselines (paired over seeds x folds; **better** / worse: "
             "p < 0.05, else n.s.; the means are in Table 1):",
             "",
-            "| model vs baseline | " + " | ".join(metrics_) + " | verdict |",
-            "|---|" + "|".join(["---"] * (len(metrics_) + 1)) + "|",
+            table_row(["model vs baseline", *metrics_, "verdict"]),
+            table_rule(len(metrics_) + 2),
         ]
         pairs = dict.fromkeys((c.a, c.b) for c in vs)
         for a, b in pairs:
@@ -277,5 +277,5 @@ def conclusions_text(rows: pd.DataFrame) -> str:
             wins = sum(c.holds and c.p < 0.05 for c in these.values())
             losses = sum(not c.holds and c.p < 0.05 for c in these.values())
             verdict = f"better on {wins}, worse on {losses} of {len(these)}"
-            lines.append(f"| {a} vs {b} | " + " | ".join(cells) + f" | {verdict} |")
+            lines.append(table_row([f"{a} vs {b}", *cells, verdict]))
     return "\n".join(lines) + "\n"

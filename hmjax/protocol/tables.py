@@ -17,6 +17,7 @@ from collections.abc import Mapping
 import numpy as np
 import pandas as pd
 
+from hmjax._util.markdown import table_row, table_rule
 from hmjax.protocol.config import BASELINES, CONDITIONS
 from hmjax.protocol.stats import (
     PAPER_ORDERINGS,
@@ -140,8 +141,7 @@ def table1(rows: pd.DataFrame, corpus: str | None = None) -> str:
         "",
     ]
     header = ["Condition", "K", "iter"] + [label for _, label in COLUMNS]
-    lines.append("| " + " | ".join(header) + " |")
-    lines.append("|" + "|".join(["---"] * 3 + ["---:"] * len(COLUMNS)) + "|")
+    lines += [table_row(header), table_rule(3, len(COLUMNS))]
     meta = rows.groupby("condition")[["num_states", "iteration"]].first()
     for c in conditions:
         baseline = c in BASELINES
@@ -157,7 +157,7 @@ def table1(rows: pd.DataFrame, corpus: str | None = None) -> str:
             if cell != "–" and base in mean and np.isfinite(mean[base]):
                 cell += f" [{mean[base]:.3f}]"
             cells.append(cell)
-        lines.append("| " + " | ".join(cells) + " |")
+        lines.append(table_row(cells))
     ref = rows[rows.metric == "cca_ref_turn"]
     if not ref.empty:
         refm = rows[rows.metric == "cca_ref_turn_mismatched"].value.mean()
@@ -181,14 +181,14 @@ def table1(rows: pd.DataFrame, corpus: str | None = None) -> str:
             "for the same speech (0 for deterministic synthesis). The recorded motion "
             "(`original`) gives each metric's target.",
             "",
-            "| Condition | " + " | ".join(label for _, label in modern) + " |",
-            "|---|" + "|".join(["---:"] * len(modern)) + "|",
+            table_row(["Condition", *(label for _, label in modern)]),
+            table_rule(1, len(modern)),
         ]
         for c in conditions:
             cells = [c] + [
                 _cell(mean, std, (c, m), _mark(tests[m].get(c, np.nan))) for m, _ in modern
             ]
-            lines.append("| " + " | ".join(cells) + " |")
+            lines.append(table_row(cells))
     lines += ["", "Conditions: " + "; ".join(f"{c}: {DESCRIPTION[c]}" for c in conditions)]
     return "\n".join(lines) + "\n"
 
@@ -234,8 +234,8 @@ def variants_table(rows: pd.DataFrame, configs: Mapping[str, Mapping]) -> str:
         "the two-tailed paired t-test p-value, and ✓ where the paper's ordering holds with "
         "p < 0.05 (✗ where the opposite does; · neither).",
         "",
-        "| " + " | ".join(["configuration", *header]) + " |",
-        "|---|" + "|".join(["---:"] * len(header)) + "|",
+        table_row(["configuration", *header]),
+        table_rule(1, len(header)),
     ]
     for h, cfg in flat.items():
         sub = rows[rows.config_hash == h]
@@ -248,7 +248,7 @@ def variants_table(rows: pd.DataFrame, configs: Mapping[str, Mapping]) -> str:
                 continue
             mark = "·" if not c.p < 0.05 else "✓" if c.holds else "✗"
             cells.append(f"{c.mean_a - c.mean_b:+.3f} (p = {c.p:.2g}) {mark}")
-        lines.append("| " + " | ".join(cells) + " |")
+        lines.append(table_row(cells))
     return "\n".join(lines) + "\n"
 
 
@@ -284,18 +284,18 @@ def synthesis_table(rows: pd.DataFrame) -> str:
         "speech so the synthesized std matches the training head's; `mmse_residual`: MMSE "
         "plus a smooth residual with the posterior's spread.",
         "",
-        "| Condition | synthesis | " + " | ".join(label for _, label in SYNTHESIS_COLUMNS) + " |",
-        "|---|---|" + "|".join(["---:"] * len(SYNTHESIS_COLUMNS)) + "|",
+        table_row(["Condition", "synthesis", *(label for _, label in SYNTHESIS_COLUMNS)]),
+        table_rule(2, len(SYNTHESIS_COLUMNS)),
     ]
     for c in compared:
         for label in sorted(set(sub[sub.condition == c].synthesis)):
             cells = [c, label] + [_cell(mean, std, (c, label, m)) for m, _ in SYNTHESIS_COLUMNS]
-            lines.append("| " + " | ".join(cells) + " |")
+            lines.append(table_row(cells))
     if "original" in set(sub.condition):
         cells = ["original", "recorded"] + [
             _cell(mean, std, ("original", "baseline", m)) for m, _ in SYNTHESIS_COLUMNS
         ]
-        lines.append("| " + " | ".join(cells) + " |")
+        lines.append(table_row(cells))
     return "\n".join(lines) + "\n"
 
 
@@ -311,10 +311,10 @@ def utterance_table(rows: pd.DataFrame) -> str:
         "M1 is paired by sentence (C1's voices averaged); the synthetic conditions by "
         "(sentence, voice).",
         "",
-        "| Condition | metric | n | mean diff vs C1 | p |",
-        "|---|---|---:|---:|---:|",
+        table_row(["Condition", "metric", "n", "mean diff vs C1", "p"]),
+        table_rule(2, 3),
     ]
     for metric in ("cca_sh_turn", "cca_h_turn"):
         for c, (n, diff, p) in utterance_tests(rows, metric).items():
-            lines.append(f"| {c} | {metric} | {n} | {diff:+.4f}{_mark(p)} | {p:.2g} |")
+            lines.append(table_row([c, metric, n, f"{diff:+.4f}{_mark(p)}", f"{p:.2g}"]))
     return "\n".join(lines) + "\n"
