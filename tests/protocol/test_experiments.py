@@ -490,13 +490,14 @@ def test_a_rerun_skips_finished_parts_and_redoes_broken_ones(tiny_run, tmp_path)
 def test_an_interrupted_run_resumes_where_it_stopped(tiny_run, tmp_path):
     """A real SIGINT right after the first part is written (the app runs with
     ``write_part`` wrapped to send it), so the interrupt lands at the same point on any
-    machine, however fast, and under pytest-xdist, whose workers ignore SIGINT (a child
-    inherits that, so the old test's Ctrl-C never arrived and it skipped)."""
+    machine, however fast. The app restores Python's SIGINT handler first: a suite run in
+    the background by a non-interactive shell inherits SIGINT ignored (the old test's
+    Ctrl-C was then lost, the run finished and the test skipped)."""
     out = tmp_path / "run"
     args = [TINY, "grid=true", f"paths.output_dir={out}", CACHE]
     code = (
         "import os, signal, sys\n"
-        # a child of an xdist worker inherits SIGINT ignored: Ctrl-C must raise here
+        # a background job inherits SIGINT ignored: Ctrl-C must raise here
         "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
         "from hmjax.protocol import results\n"
         "write = results.write_part\n"
